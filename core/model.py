@@ -1,0 +1,1 @@
+"""Build the simulation model (MjModel + MJX model + name tables) from a variant spec."""

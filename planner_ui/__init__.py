@@ -1,0 +1,1 @@
+"""ExecHOI planner_ui package."""

@@ -1,0 +1,1 @@
+"""ExecHOI service package."""

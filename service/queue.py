@@ -1,0 +1,1 @@
+"""The SQL job queue: enqueue, claim with a lease, fence results."""

@@ -1,0 +1,1 @@
+"""Worker processes that claim and run jobs."""
