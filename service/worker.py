@@ -1,1 +1,258 @@
-"""Worker processes that claim and run jobs."""
+"""Worker processes that claim and run jobs (spawned, never forked: JAX must not be forked).
+
+The worker imports core.runner lazily, inside the spawned process, so the HTTP process never
+loads JAX. Progress callbacks heartbeat the lease, append job events and read the cancel flag;
+`should_stop` turns that flag into the runner's Cancelled at its next iteration.
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import multiprocessing as mp
+import os
+import socket
+import threading
+import time
+import traceback
+import uuid
+from typing import Any
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from service.db import make_engine, session_factory
+from service.models import JobStatus
+from service.outcome import outcome_from_result, sanitize
+from service.queue import (
+    Claim,
+    LeaseLost,
+    Outcome,
+    claim,
+    finish,
+    heartbeat,
+    reap,
+    register_worker,
+    worker_alive,
+)
+
+log = logging.getLogger("exechoi.worker")
+
+
+def new_worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+
+
+class _Lease:
+    """Keeps the lease alive between progress events (long XLA compiles) in a thread."""
+
+    def __init__(self, factory: sessionmaker[Session], c: Claim, lease_s: float):
+        self.factory, self.c, self.lease_s = factory, c, lease_s
+        self.cancel = False
+        self.lost = False
+        self._last_event = 0.0
+        self._last_stage: Any = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._beat, daemon=True)
+
+    def __enter__(self) -> _Lease:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10)
+
+    def _beat(self) -> None:
+        while not self._stop.wait(max(self.lease_s / 3.0, 0.2)):
+            self._touch(None)
+
+    def _touch(self, progress: dict[str, Any] | None) -> None:
+        if self.lost:
+            return
+        try:
+            self.cancel = heartbeat(self.factory, self.c, self.lease_s, progress) or self.cancel
+        except LeaseLost:
+            self.lost = self.cancel = True
+        except Exception:  # a DB hiccup must not kill the run; the next beat retries
+            log.exception("heartbeat failed for job %s", self.c.job_id)
+
+    def progress(self, p: dict[str, Any]) -> None:
+        """The runner's progress callback: throttled to ~4 events/s, stage changes always."""
+        clean, _ = sanitize(dict(p))
+        now = time.monotonic()
+        last_iter = clean.get("iteration") is not None and clean.get("iteration") == clean.get(
+            "iterations"
+        )
+        if clean.get("stage") != self._last_stage or last_iter or now - self._last_event >= 0.25:
+            self._last_stage, self._last_event = clean.get("stage"), now
+            self._touch(clean)
+
+    def should_stop(self) -> bool:
+        return self.cancel or self.lost
+
+
+def _call_runner(runner: Any, c: Claim, lease: _Lease) -> Any:
+    from core.spec import parse_spec
+
+    spec = parse_spec(c.spec)
+    kw = {"progress": lease.progress, "should_stop": lease.should_stop}
+    opts = c.options or {}
+    if c.kind == "execute":
+        return runner.run(spec, c.method, **kw)
+    if c.kind == "draft":
+        if hasattr(runner, "draft"):
+            return runner.draft(spec, **kw)
+        return runner.run(spec, "draft-only", **kw)
+    fn_name = {"eval": "evaluate", "sweep": "sweep"}[c.kind]
+    if not hasattr(runner, fn_name):
+        raise _Unavailable(f"kind not available yet: core.runner has no '{fn_name}'")
+    if c.kind == "eval":
+        return runner.evaluate(spec, c.method, trials=opts.get("trials", 1), **kw)
+    return runner.sweep(
+        spec, c.method, grid=opts.get("grid") or {}, trials=opts.get("trials", 1), **kw
+    )
+
+
+class _Unavailable(Exception):
+    pass
+
+
+def run_claim(factory: sessionmaker[Session], c: Claim, lease_s: float) -> Outcome | None:
+    """Run one claimed job and write its outcome, fenced; None if the lease was lost."""
+    with _Lease(factory, c, lease_s) as lease:
+        out = _execute(c, lease)
+    if lease.lost:
+        log.warning("job %s attempt %s: lease lost, result discarded", c.job_id, c.attempt)
+        return None
+    try:
+        finish(factory, c, out)
+    except LeaseLost:
+        log.warning("job %s attempt %s: lease lost at finish", c.job_id, c.attempt)
+        return None
+    return out
+
+
+def _execute(c: Claim, lease: _Lease) -> Outcome:
+    try:
+        runner = importlib.import_module("core.runner")
+    except ImportError as exc:
+        return Outcome(
+            JobStatus.failed, f"core.runner is not available: {exc}", "runner_unavailable"
+        )
+    cancelled = getattr(runner, "Cancelled", None)
+    try:
+        return outcome_from_result(_call_runner(runner, c, lease))
+    except _Unavailable as exc:
+        return Outcome(JobStatus.failed, str(exc), "kind_unavailable")
+    except Exception as exc:
+        if cancelled is not None and isinstance(exc, cancelled):
+            return Outcome(JobStatus.cancelled, "cancelled on request", "cancelled")
+        from core.spec import SpecError
+
+        cls = "bad_spec" if isinstance(exc, SpecError) else "runner_error"
+        tb = traceback.format_exc(limit=8)
+        log.error("job %s failed: %s", c.job_id, tb)
+        return Outcome(JobStatus.failed, f"{type(exc).__name__}: {exc}"[:4000], cls)
+
+
+def _wait(stop_event: Any, seconds: float) -> None:
+    if stop_event is not None:
+        stop_event.wait(seconds)
+    else:
+        time.sleep(seconds)
+
+
+def _probe_runner() -> dict[str, Any] | None:
+    """Import core.runner; the kinds it offers, or None (logged) when it cannot be imported."""
+    try:
+        runner = importlib.import_module("core.runner")
+    except Exception as exc:
+        log.warning("core.runner cannot be imported (%s); not claiming jobs yet", exc)
+        return None
+    optional = (("eval", "evaluate"), ("sweep", "sweep"))
+    return {"kinds": ["execute", "draft"] + [k for k, f in optional if hasattr(runner, f)]}
+
+
+def worker_main(
+    db_url: str,
+    *,
+    lease_s: float = 60.0,
+    poll_s: float = 1.0,
+    reaper_interval_s: float = 5.0,
+    stop_event: Any = None,
+    max_jobs: int | None = None,
+) -> None:
+    """The worker loop: reap, claim, run, repeat until stop_event is set (or max_jobs done)."""
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s worker %(message)s")
+    os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.abspath(".jax_cache"))
+    engine = make_engine(db_url)
+    factory = session_factory(engine)
+    wid = new_worker_id()
+    log.info("worker %s started on %s", wid, engine.url.render_as_string(hide_password=True))
+    done, next_reap, next_alive, next_probe = 0, 0.0, 0.0, 0.0
+    caps: dict[str, Any] | None = None
+    try:
+        while not (stop_event is not None and stop_event.is_set()):
+            now = time.monotonic()
+            if caps is None and now >= next_probe:
+                # Import the engine before claiming: while core.runner cannot be imported no
+                # job is claimed (so none is failed for it); the import is retried every 30 s.
+                caps = _probe_runner()
+                next_probe = now + 30.0
+                register_worker(factory, wid, socket.gethostname(), os.getpid(), caps or {})
+            if now >= next_reap:
+                reap(factory)
+                next_reap = now + reaper_interval_s
+            if now >= next_alive:
+                worker_alive(factory, wid)
+                next_alive = now + 5.0
+            c = claim(factory, wid, lease_s) if caps is not None else None
+            if c is None:
+                _wait(stop_event, poll_s)
+                continue
+            log.info("claimed job %s (%s/%s) attempt %s", c.job_id, c.kind, c.method, c.attempt)
+            out = run_claim(factory, c, lease_s)
+            log.info("job %s -> %s", c.job_id, out.status if out else "lease lost")
+            done += 1
+            if max_jobs is not None and done >= max_jobs:
+                break
+    finally:
+        engine.dispose()
+
+
+def start_local_workers(
+    db_url: str, n: int, *, lease_s: float, poll_s: float, reaper_interval_s: float
+) -> tuple[list[Any], Any]:
+    """Spawn n worker processes (spawn start method: never fork a JAX process)."""
+    ctx = mp.get_context("spawn")
+    stop = ctx.Event()
+    procs = []
+    for i in range(n):
+        p = ctx.Process(
+            target=worker_main,
+            args=(db_url,),
+            kwargs={
+                "lease_s": lease_s,
+                "poll_s": poll_s,
+                "reaper_interval_s": reaper_interval_s,
+                "stop_event": stop,
+            },
+            name=f"exechoi-worker-{i}",
+            daemon=True,
+        )
+        p.start()
+        procs.append(p)
+    return procs, stop
+
+
+def stop_local_workers(procs: list[Any], stop: Any, grace_s: float = 5.0) -> None:
+    """Ask workers to stop; terminate any still busy after the grace period (its lease
+    expires and the reaper requeues the job)."""
+    stop.set()
+    deadline = time.monotonic() + grace_s
+    for p in procs:
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+            p.join(timeout=5)

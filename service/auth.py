@@ -1,0 +1,71 @@
+"""API keys: created once, stored as SHA-256 hashes, compared in constant time."""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import secrets
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from service.models import ApiKey, Owner
+
+KEY_PREFIX = "exh"
+
+
+def hash_secret(secret: str) -> str:
+    return hashlib.sha256(secret.encode()).hexdigest()
+
+
+def _split(key: str) -> tuple[str, str] | None:
+    """'exh_<key_id>_<secret>' -> (key_id, full key); anything else -> None."""
+    parts = key.split("_", 2)
+    if len(parts) != 3 or parts[0] != KEY_PREFIX or not parts[1] or not parts[2]:
+        return None
+    return parts[1], key
+
+
+def get_or_create_owner(s: Session, name: str) -> Owner:
+    owner = s.scalar(select(Owner).where(Owner.name == name))
+    if owner is None:
+        owner = Owner(name=name)
+        s.add(owner)
+        s.flush()
+    return owner
+
+
+def create_key(s: Session, owner_name: str) -> str:
+    """Create a new key for an owner (created if absent); returns the key, shown only once."""
+    owner = get_or_create_owner(s, owner_name)
+    key_id = secrets.token_hex(6)
+    key = f"{KEY_PREFIX}_{key_id}_{secrets.token_urlsafe(24)}"
+    s.add(ApiKey(owner_id=owner.id, key_id=key_id, key_hash=hash_secret(key)))
+    s.flush()
+    return key
+
+
+def install_key(s: Session, owner_name: str, key: str) -> None:
+    """Store a given key (bootstrap from settings, demo key) if it is not stored yet.
+
+    Keys not in the 'exh_<id>_<secret>' form get a key id derived from their hash."""
+    parsed = _split(key)
+    key_id = parsed[0] if parsed else "h" + hash_secret(key)[:15]
+    if s.scalar(select(ApiKey).where(ApiKey.key_id == key_id)) is not None:
+        return
+    owner = get_or_create_owner(s, owner_name)
+    s.add(ApiKey(owner_id=owner.id, key_id=key_id, key_hash=hash_secret(key)))
+    s.flush()
+
+
+def authenticate(s: Session, key: str) -> Owner | None:
+    """The owner of a valid, unrevoked key, else None (hash compared in constant time)."""
+    parsed = _split(key)
+    key_id = parsed[0] if parsed else "h" + hash_secret(key)[:15]
+    row = s.scalar(select(ApiKey).where(ApiKey.key_id == key_id, ApiKey.revoked_at.is_(None)))
+    # Compare even when no row exists so timing does not reveal which key ids exist.
+    stored = row.key_hash if row is not None else "0" * 64
+    ok = hmac.compare_digest(stored, hash_secret(key))
+    if row is None or not ok:
+        return None
+    return s.get(Owner, row.owner_id)

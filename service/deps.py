@@ -1,0 +1,65 @@
+"""Typed FastAPI dependencies: the service state and the authenticated owner."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Annotated, Any
+
+import anyio
+from fastapi import Depends, Request, Security
+from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy import Engine
+from sqlalchemy.orm import Session, sessionmaker
+
+from service.auth import authenticate
+from service.errors import ApiError
+from service.models import Owner
+from service.settings import Settings
+
+
+@dataclass
+class ServiceState:
+    settings: Settings
+    engine: Engine
+    factory: sessionmaker[Session]
+    workers: list[Any] = field(default_factory=list)  # local worker processes
+
+
+def get_state(request: Request) -> ServiceState:
+    return request.app.state.svc
+
+
+StateDep = Annotated[ServiceState, Depends(get_state)]
+
+bearer_scheme = HTTPBearer(auto_error=False, description="API key as a Bearer token")
+api_key_scheme = APIKeyHeader(name="X-API-Key", auto_error=False, description="API key")
+
+UNAUTHORIZED = {"WWW-Authenticate": 'Bearer realm="exechoi", charset="UTF-8"'}
+
+
+async def current_owner(
+    state: StateDep,
+    bearer: Annotated[HTTPAuthorizationCredentials | None, Security(bearer_scheme)],
+    x_api_key: Annotated[str | None, Security(api_key_scheme)],
+) -> Owner:
+    key = bearer.credentials if bearer is not None else x_api_key
+    if not key:
+        raise ApiError(
+            401, "missing API key (Authorization: Bearer <key> or X-API-Key)", headers=UNAUTHORIZED
+        )
+
+    def _lookup() -> Owner | None:
+        with state.factory() as s:
+            return authenticate(s, key)
+
+    owner = await anyio.to_thread.run_sync(_lookup)
+    if owner is None:
+        raise ApiError(
+            401,
+            "invalid API key",
+            headers={"WWW-Authenticate": 'Bearer realm="exechoi", error="invalid_token"'},
+        )
+    return owner
+
+
+OwnerDep = Annotated[Owner, Depends(current_owner)]
