@@ -1,0 +1,153 @@
+"""score_rollout on a constructed static rollout, worked by hand; strength; ranking gate."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from core.ergonomics import SimFacts, evaluate_rollout, rank_variants, score_rollout, strength
+from core.spec import parse_spec
+from tests.core.test_ergonomics_posture import HINGES, IDX
+
+N = 11  # frames 0..10, H = 10 control steps
+DT = 1 / 30
+
+
+@pytest.fixture(scope="module")
+def spec(nominal_path):
+    data = yaml.safe_load(nominal_path.read_text())
+    data["object"]["mass_kg"] = 10.0
+    data["task"].update({"frequency_per_min": 2.0, "duration_h": 1.5, "coupling": "fair"})
+    return parse_spec(data)
+
+
+@pytest.fixture(scope="module")
+def facts():
+    return SimFacts(
+        hinge_names=tuple(HINGES), torque_limit=np.full(29, 200.0), body_mass_kg=80.0,
+        stature_m=1.76, dt_s=DT, sex="male",
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def arrays():
+    """Static stoop: pelvis upright at the origin facing +x, lumbar_flex 30 deg, arms at 0.
+    Lumbar torque (100, 0, 0) N·m on steps 0-4, (150, 0, 80) on steps 5-9. Feet at
+    (0, ±0.1, 0); hands mid-point (0.40, 0, 0.30) at frame 0, (0.30, 0.30, 1.05) at frame 10."""
+    qpos = np.zeros((N, 43))
+    qpos[:, 3] = 1.0
+    qpos[:, 7 + IDX["lumbar_flex"]] = np.radians(30)
+    qpos[:, 36:43] = [0.5, 0, 0.5, 1, 0, 0, 0]
+    tau = np.zeros((N - 1, 35))
+    tau[:5, IDX["lumbar_flex"]] = 100.0
+    tau[5:, IDX["lumbar_flex"]] = 150.0
+    tau[5:, IDX["lumbar_twist"]] = 80.0
+    kp = np.zeros((N, 4, 3))
+    kp[:, 0] = [0, 0.1, 0]
+    kp[:, 1] = [0, -0.1, 0]
+    kp[:, 2] = [0.40, 0.2, 0.30]
+    kp[:, 3] = [0.40, -0.2, 0.30]
+    kp[10, 2] = [0.30, 0.45, 1.05]
+    kp[10, 3] = [0.30, 0.15, 1.05]
+    return {"qpos": qpos, "tau": tau, "keypoint_pos": kp, "contacts": np.ones((N, 4))}
+
+
+EVENTS = {"lift_onset": 0, "placement": 10}
+
+
+def test_static_posture_compression_by_hand(spec, facts, arrays):
+    s = score_rollout(spec, facts, arrays, EVENTS)
+    # upper body = 0.4911 * 80 = 39.288 kg; + 10 kg box = 49.288 kg -> W = 483.515 N
+    # trunk 30 deg from vertical: axial W cos30 = 418.737 N, shear W sin30 = 241.758 N
+    # steps 0-4: |M| = 100 -> 100/0.05 = 2000 -> C = 2418.737 N
+    # steps 5-9: |M| = sqrt(150^2 + 80^2) = 170 -> 3400 -> C = 3818.737 N (> 3400 AL)
+    assert s["ergo/l4l5_moment_peak_nm"] == pytest.approx(170.0)
+    assert s["ergo/l4l5_compression_peak_n"] == pytest.approx(3818.737, abs=0.01)
+    assert s["ergo/l4l5_compression_peak_frame"] == 5
+    assert s["ergo/l4l5_shear_peak_n"] == pytest.approx(241.758, abs=0.01)
+    # time above AL = 5 steps * (1/30) = 0.16667 s; above 6400 N: 0
+    assert s["ergo/l4l5_time_above_al_s"] == pytest.approx(5 / 30)
+    assert s["ergo/l4l5_time_above_mpl_s"] == 0.0
+    # dose = (5 * 2418.737 + 5 * 3818.737) / 30 = 1039.579 N·s
+    assert s["ergo/l4l5_dose_n_s"] == pytest.approx(1039.579, abs=0.01)
+    assert s["ergo/l4l5_band"] == "above the action limit"
+
+
+def test_rollout_niosh_geometry_by_hand(spec, facts, arrays):
+    s = score_rollout(spec, facts, arrays, EVENTS)
+    # origin: H 40, V 30, A 0; D = 105 - 30 = 75.
+    # HM 0.625, VM 0.865, DM 0.82 + 4.5/75 = 0.88, AM 1, FM(2/min, 1-2 h) 0.84, CM fair V<75 0.95
+    # RWL = 23 * 0.625 * 0.865 * 0.88 * 0.84 * 0.95 = 8.73192 kg -> LI = 10/8.73192 = 1.14522
+    assert s["ergo/niosh_origin_h_cm"] == pytest.approx(40.0)
+    assert s["ergo/niosh_origin_v_cm"] == pytest.approx(30.0)
+    assert s["ergo/niosh_origin_a_deg"] == pytest.approx(0.0)
+    assert s["ergo/niosh_d_cm"] == pytest.approx(75.0)
+    assert s["ergo/niosh_origin_li"] == pytest.approx(1.14522, rel=1e-4)
+    # destination: hands (0.30, 0.30) -> H = 42.426 cm, A = 45 deg, V = 105:
+    # HM 25/42.426 = 0.589256, VM 1 - 0.09 = 0.91, DM 0.88, AM 1 - 0.144 = 0.856, FM 0.84,
+    # CM fair V>=75 1.00 -> RWL = 7.80385 kg -> LI 1.28142 (governs)
+    assert s["ergo/niosh_dest_a_deg"] == pytest.approx(45.0)
+    assert s["ergo/niosh_dest_rwl_kg"] == pytest.approx(7.80385, rel=1e-4)
+    assert s["ergo/niosh_li"] == pytest.approx(1.28142, rel=1e-4)
+    assert s["ergo/niosh_governing"] == "destination"
+    assert s["ergo/niosh_two_handed_source"] == "contacts"
+
+
+def test_rollout_reba_rula_and_json(spec, facts, arrays):
+    rep = evaluate_rollout(spec, facts, arrays, EVENTS)
+    s = rep.scores
+    # REBA: trunk 30 -> 3, neck 1, legs 1 -> Table A 2 + 10 kg (+1) = 3; arms hanging:
+    # UA 1, LA 2, wrist 1 -> Table B 1 + fair 1 = 2; Table C[3][2] = 3, no activity adder
+    assert s["ergo/reba_peak"] == 3 and s["ergo/reba_action_level"] == 1
+    assert s["ergo/reba_peak_frame"] == 0
+    # RULA: Table A 2 + force 10 kg intermittent (2) = C 4; Table B[1][3][1] 3 + 2 = D 5;
+    # Table C[4][5] = 5
+    assert s["ergo/rula_peak"] == 5
+    assert rep.series["reba"].shape == (N,) and rep.series["l4l5_compression_n"].shape == (N - 1,)
+    json.dumps(s, allow_nan=False)  # the flat dict is JSON-safe
+
+
+def test_one_handed_and_missing_events(spec, facts, arrays):
+    a = dict(arrays, contacts=np.ones((N, 4)))
+    a["contacts"][10, 3] = 0  # right palm off at placement
+    s = score_rollout(spec, facts, a, EVENTS)
+    assert s["ergo/niosh_li"] is None and not s["ergo/niosh_in_range"]
+    assert "one-handed" in s["ergo/niosh_reason"]
+    s = score_rollout(spec, facts, arrays, {})
+    assert s["ergo/niosh_status"].startswith("not applicable") and s["ergo/niosh_li"] is None
+
+
+def test_strength_pct_capable(spec, facts, arrays):
+    s = score_rollout(spec, facts, arrays, EVENTS)
+    # worst: lumbar_flex 150/200 = 0.75 -> 100 * (1 - Phi((0.75 - 1)/0.25)) = 100 * Phi(1)
+    # = 84.134 %, first at step 5
+    assert s["ergo/strength_pct_capable_min"] == pytest.approx(84.1345, abs=1e-3)
+    assert s["ergo/strength_worst_frame"] == 5
+    assert s["ergo/strength_worst_joint"] == "lumbar_flex"
+    # a saturated joint (ratio 1) is 50 % capable; demand 1.5x -> Phi(-2) = 2.275 %
+    assert strength.pct_capable(np.array([1.0, 1.5])) == pytest.approx([50.0, 2.275], abs=1e-3)
+
+
+def test_ranking_puts_non_executable_last():
+    def v(job, ok, li, reba, comp, status="within the equation's range"):
+        e = {"ergo/niosh_li": li, "ergo/niosh_status": status, "ergo/reba_peak": reba,
+             "ergo/l4l5_compression_peak_n": comp}  # fmt: skip
+        return {"job_id": job, "executable": ok, "ergo": e, "phys": {"phys/failure_class": "fall"}}
+
+    ranked = rank_variants([
+        v("a", True, 0.80, 6, 3000.0),
+        v("fails", False, 0.20, 2, 1000.0),  # best numbers, but it did not execute
+        v("b", True, 0.80, 4, 3500.0),  # same LI as a, lower REBA peak -> before a
+        v("c", True, 0.30, 9, 5000.0),  # lowest LI -> first
+        v("d", True, None, 3, 900.0, status="outside the equation's range"),
+    ])  # fmt: skip
+    assert [r["job_id"] for r in ranked] == ["c", "b", "a", "d", "fails"]
+    assert ranked[-1]["status"] == "not executable" and "fall" in ranked[-1]["reason"]
+    assert ranked[0]["rank"] == 1 and "acceptable" in ranked[0]["reason"]
+    with pytest.raises(ValueError, match="executable"):
+        rank_variants([{"job_id": "x"}])
+    assert math.isclose(ranked[1]["niosh_li"], 0.80)
