@@ -94,16 +94,23 @@ def evaluate_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]
     Args:
       spec: the VariantSpec (object mass, task frequency/duration/coupling, worker sex).
       facts: SimFacts.
-      arrays: `qpos` (H+1, nq), `tau` (H, nu) with the 29 hinge motors first (N·m),
+      arrays: `qpos` (H+1, nq), `tau` (H, nu) with the 29 hinge motors first (N·m), or
+        `joint_tau` (H, 29): the net joint torque (actuator minus the implicit PD damping
+        α·kd·q̇), preferred when present because the muscle must supply the damping part too;
         `keypoint_pos` (H+1, 4, 3) in KEYPOINTS order; optional `contacts` (H+1, 4) 0/1
         (without it, foot contact comes from foot-site height and two hands are assumed).
       events: frame indices, `lift_onset` and `placement` used (and `release` if present).
     """
     qpos = np.asarray(arrays["qpos"], float)
-    tau = np.asarray(arrays["tau"], float)
+    n_h = len(facts.hinge_names)
+    if arrays.get("joint_tau") is not None:
+        tau, torque_source = np.asarray(arrays["joint_tau"], float), "joint_tau"
+    elif arrays.get("tau") is not None:
+        tau, torque_source = np.asarray(arrays["tau"], float)[:, :n_h], "actuator tau"
+    else:
+        raise ValueError("arrays: needs tau (H, nu) or joint_tau (H, 29) in N·m")
     kp = np.asarray(arrays["keypoint_pos"], float)
     n = qpos.shape[0]
-    n_h = len(facts.hinge_names)
     adr = facts.hinge_qpos_adr if facts.hinge_qpos_adr is not None else 7 + np.arange(n_h)
     hinge = qpos[:, np.asarray(adr, int)]
     root_q = qpos[:, 3:7]
@@ -117,7 +124,12 @@ def evaluate_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]
     rb = reba.score(pa, adders)
     ru = rula.score(pa, adders)
 
-    out: dict[str, Any] = {"ergo/load_kg": load_kg, "ergo/frames": n, "ergo/dt_s": facts.dt_s}
+    out: dict[str, Any] = {
+        "ergo/load_kg": load_kg,
+        "ergo/frames": n,
+        "ergo/dt_s": facts.dt_s,
+        "ergo/torque_source": torque_source,
+    }
     out |= niosh_scores(spec, kp, root_q, contacts, events, load_kg)
     out |= _peak("reba", rb.final, facts.dt_s, reba.action_level)
     out |= _peak("rula", ru.final, facts.dt_s, rula.action_level)
@@ -130,7 +142,7 @@ def evaluate_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]
     lb = lowback.l4l5_load(tau[:, lum], axis[:nt], m_up, np.where(hold, load_kg, 0.0)[:nt])
     out |= lowback.summarise(lb, facts.dt_s)
     out["ergo/l4l5_upper_body_fraction"] = upper_body_fraction(facts.sex)
-    ratio = strength.demand_ratio(tau[:, :n_h], facts.torque_limit)
+    ratio = strength.demand_ratio(tau, facts.torque_limit)
     st_scores, st_series = strength.summarise(ratio, facts.hinge_names, facts.dt_s)
     out |= st_scores
     series = {
