@@ -64,7 +64,9 @@ def _adders(spec, facts: SimFacts, hold: np.ndarray, pa, load_kg: float) -> Task
     n = len(hold)
     hold_s = hold.sum() * facts.dt_s
     arm = pa.upper_arm_flex_deg
-    big = np.column_stack([pa.trunk_flex_deg, arm[:, 0], arm[:, 1], pa.knee_flex_deg])
+    # trunk and arms only: a walking knee swings ~60° in 0.3 s every step, which is gait, not
+    # the "rapid large posture change" REBA means
+    big = np.column_stack([pa.trunk_flex_deg, arm[:, 0], arm[:, 1]])
     return TaskAdders(
         load_kg=np.where(hold, load_kg, 0.0),
         shock=np.zeros(n, bool),
@@ -102,18 +104,12 @@ def evaluate_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]
       events: frame indices, `lift_onset` and `placement` used (and `release` if present).
     """
     qpos = np.asarray(arrays["qpos"], float)
-    n_h = len(facts.hinge_names)
-    if arrays.get("joint_tau") is not None:
-        tau, torque_source = np.asarray(arrays["joint_tau"], float), "joint_tau"
-    elif arrays.get("tau") is not None:
-        tau, torque_source = np.asarray(arrays["tau"], float)[:, :n_h], "actuator tau"
-    else:
-        raise ValueError("arrays: needs tau (H, nu) or joint_tau (H, 29) in N·m")
+    tau, torque_source = _hinge_torques(arrays, len(facts.hinge_names))
     kp = np.asarray(arrays["keypoint_pos"], float)
     n = qpos.shape[0]
-    adr = facts.hinge_qpos_adr if facts.hinge_qpos_adr is not None else 7 + np.arange(n_h)
-    hinge = qpos[:, np.asarray(adr, int)]
-    root_q = qpos[:, 3:7]
+    adr = facts.hinge_qpos_adr
+    adr = 7 + np.arange(len(facts.hinge_names)) if adr is None else np.asarray(adr, int)
+    hinge, root_q = qpos[:, adr], qpos[:, 3:7]
     contacts = arrays.get("contacts")
     feet = (np.asarray(contacts)[:, 0:2] > 0.5) if contacts is not None else (
         posture.feet_contact_from_height(kp))  # fmt: skip
@@ -121,9 +117,7 @@ def evaluate_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]
     load_kg = float(spec.object.resolved_mass_kg())
     hold = _hold_mask(n, events)
     adders = _adders(spec, facts, hold, pa, load_kg)
-    rb = reba.score(pa, adders)
-    ru = rula.score(pa, adders)
-
+    rb, ru = reba.score(pa, adders), rula.score(pa, adders)
     out: dict[str, Any] = {
         "ergo/load_kg": load_kg,
         "ergo/frames": n,
@@ -133,29 +127,45 @@ def evaluate_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]
     out |= niosh_scores(spec, kp, root_q, contacts, events, load_kg)
     out |= _peak("reba", rb.final, facts.dt_s, reba.action_level)
     out |= _peak("rula", ru.final, facts.dt_s, rula.action_level)
-
-    idx = {nm: i for i, nm in enumerate(facts.hinge_names)}
-    lum = [idx["lumbar_flex"], idx["lumbar_bend"], idx["lumbar_twist"]]
-    m_up = upper_body_fraction(facts.sex) * facts.body_mass_kg
-    axis = posture.trunk_axis_world(root_q, hinge[:, lum[0]], hinge[:, lum[1]])
-    nt = tau.shape[0]
-    lb = lowback.l4l5_load(tau[:, lum], axis[:nt], m_up, np.where(hold, load_kg, 0.0)[:nt])
-    out |= lowback.summarise(lb, facts.dt_s)
-    out["ergo/l4l5_upper_body_fraction"] = upper_body_fraction(facts.sex)
-    ratio = strength.demand_ratio(tau, facts.torque_limit)
-    st_scores, st_series = strength.summarise(ratio, facts.hinge_names, facts.dt_s)
-    out |= st_scores
+    load_scores, load_series = _load_scores(facts, tau, hinge, root_q, np.where(hold, load_kg, 0.0))
+    out |= load_scores
     series = {
         "t_s": np.arange(n) * facts.dt_s,
         "reba": rb.final,
         "rula": ru.final,
         "trunk_flex_deg": pa.trunk_flex_deg,
+        **load_series,
+    }
+    return ErgoReport(out, series)
+
+
+def _hinge_torques(arrays: dict, n_h: int) -> tuple[np.ndarray, str]:
+    """(H, 29) hinge torques: the net `joint_tau` when given, else the actuator `tau`."""
+    if arrays.get("joint_tau") is not None:
+        return np.asarray(arrays["joint_tau"], float), "joint_tau"
+    if arrays.get("tau") is not None:
+        return np.asarray(arrays["tau"], float)[:, :n_h], "actuator tau"
+    raise ValueError("arrays: needs tau (H, nu) or joint_tau (H, 29) in N·m")
+
+
+def _load_scores(facts: SimFacts, tau, hinge, root_q, hand_load_kg) -> tuple[dict, dict]:
+    """L4/L5 load and strength demand from the hinge torques (H rows)."""
+    idx = {nm: i for i, nm in enumerate(facts.hinge_names)}
+    lum = [idx["lumbar_flex"], idx["lumbar_bend"], idx["lumbar_twist"]]
+    frac = upper_body_fraction(facts.sex)
+    nt = tau.shape[0]
+    axis = posture.trunk_axis_world(root_q[:nt], hinge[:nt, lum[0]], hinge[:nt, lum[1]])
+    lb = lowback.l4l5_load(tau[:, lum], axis, frac * facts.body_mass_kg, hand_load_kg[:nt])
+    scores = lowback.summarise(lb, facts.dt_s) | {"ergo/l4l5_upper_body_fraction": frac}
+    ratio = strength.demand_ratio(tau, facts.torque_limit)
+    st_scores, st_series = strength.summarise(ratio, facts.hinge_names, facts.dt_s)
+    series = {
         "l4l5_moment_nm": lb.moment_nm,
         "l4l5_compression_n": lb.compression_n,
         "l4l5_shear_n": lb.shear_n,
         **st_series,
     }
-    return ErgoReport(out, series)
+    return scores | st_scores, series
 
 
 def score_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]) -> dict[str, Any]:

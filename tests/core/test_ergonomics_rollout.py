@@ -151,3 +151,18 @@ def test_ranking_puts_non_executable_last():
     with pytest.raises(ValueError, match="executable"):
         rank_variants([{"job_id": "x"}])
     assert math.isclose(ranked[1]["niosh_li"], 0.80)
+
+
+def test_activity_adders_from_the_timeline(spec, facts, arrays):
+    # frequency 5/min > 4/min -> "repeated" +1 on every frame: REBA 3 -> 4 (Table C[3][2] + 1)
+    data = spec.model_dump(mode="json")
+    data["task"]["frequency_per_min"] = 5.0
+    fast = parse_spec(data)
+    assert score_rollout(fast, facts, arrays, EVENTS)["ergo/reba_peak"] == 4
+    # a trunk swing of 60 deg within 3 frames (0.1 s) -> "rapid large posture change" +1
+    a = dict(arrays, qpos=arrays["qpos"].copy())
+    a["qpos"][6:, 7 + IDX["lumbar_flex"]] = np.radians(90)
+    rep = evaluate_rollout(spec, facts, a, EVENTS)
+    # frames 6..: trunk 90 -> 4: Table A[n1][t4][l1] 3 + 10 kg (+1) = 4; B 2; C[4][2] 4; + rapid
+    assert rep.series["reba"][-1] == 5
+    assert rep.series["reba"][0] == 4  # frame 0 (trunk 30) lies within 0.25 s of the swing
