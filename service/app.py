@@ -102,8 +102,20 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
     comps = doc.setdefault("components", {}).setdefault("schemas", {})
     comps.update(schema.pop("$defs", {}))
     comps["JobCreate"] = schema
+    _problem_content(doc)
     app.openapi_schema = doc
     return doc
+
+
+def _problem_content(doc: dict[str, Any]) -> None:
+    """Error responses are application/problem+json only (FastAPI also lists application/json
+    for a response `model`)."""
+    for path in doc.get("paths", {}).values():
+        for op in path.values():
+            for resp in op.get("responses", {}).values():
+                content = resp.get("content", {})
+                if "application/problem+json" in content and "application/json" in content:
+                    content["application/problem+json"] = content.pop("application/json")
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
