@@ -12,6 +12,7 @@ from pydantic import ValidationError
 
 from core.ergonomics import niosh, reba, rula
 from core.ergonomics.angles import PostureInput, from_inputs
+from core.ergonomics.inputs import NioshJobInput, NioshTaskInput
 
 ergo_app = typer.Typer(help="Ergonomics calculators (NIOSH lifting equation, REBA, RULA).",
                        no_args_is_help=True)  # fmt: skip
@@ -136,27 +137,39 @@ def niosh_cmd(
         typer.echo(_niosh_text(task))
 
 
-def _load_postures(path: Path) -> list[PostureInput]:
+def _read_json(opt: str, path: Path):
     try:
-        raw = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except OSError as exc:
-        _fail([f"--angles: cannot read {path}: {exc.strerror}"])
+        _fail([f"{opt}: cannot read {path}: {exc.strerror}"])
     except json.JSONDecodeError as exc:
-        _fail([f"--angles: {path} is not valid JSON: {exc.msg} (line {exc.lineno})"])
+        _fail([f"{opt}: {path} is not valid JSON: {exc.msg} (line {exc.lineno})"])
+
+
+def _problems(opt: str, err: ValidationError, models: tuple, where: str = "") -> list[str]:
+    """One line per validation problem, naming the field and its allowed range."""
+    out = []
+    for e in err.errors(include_url=False):
+        loc = ".".join(str(x) for x in e["loc"]) or "(input)"
+        if e["type"] == "extra_forbidden":
+            out.append(f"{opt} {where}{loc}: unknown field")
+            continue
+        rng = _field_range(models, str(e["loc"][-1])) if e["loc"] else ""
+        msg = e["msg"].lower().removeprefix("value error, ")
+        out.append(f"{opt} {where}{loc}: {msg}{rng}")
+    return out
+
+
+def _load_postures(path: Path) -> list[PostureInput]:
+    raw = _read_json("--angles", path)
     items = raw if isinstance(raw, list) else [raw]
     out, problems = [], []
     for i, item in enumerate(items):
         try:
             out.append(PostureInput.model_validate(item))
         except ValidationError as err:
-            for e in err.errors(include_url=False):
-                loc = ".".join(str(x) for x in e["loc"]) or "(posture)"
-                where = f"[{i}]." if isinstance(raw, list) else ""
-                if e["type"] == "extra_forbidden":
-                    problems.append(f"--angles {where}{loc}: unknown field")
-                    continue
-                rng = _field_range(str(e["loc"][0])) if e["loc"] else ""
-                problems.append(f"--angles {where}{loc}: {e['msg'].lower()}{rng}")
+            where = f"[{i}]." if isinstance(raw, list) else ""
+            problems += _problems("--angles", err, (PostureInput,), where)
     if problems:
         _fail(problems)
     if not out:
@@ -164,13 +177,16 @@ def _load_postures(path: Path) -> list[PostureInput]:
     return out
 
 
-def _field_range(name: str) -> str:
-    f = PostureInput.model_fields.get(name)
+def _field_range(models: tuple, name: str) -> str:
+    f = next((m.model_fields[name] for m in models if name in m.model_fields), None)
     if f is None:
         return ""
     ge = next((m.ge for m in f.metadata if getattr(m, "ge", None) is not None), None)
+    gt = next((m.gt for m in f.metadata if getattr(m, "gt", None) is not None), None)
     le = next((m.le for m in f.metadata if getattr(m, "le", None) is not None), None)
-    return f"; allowed range {ge:g}..{le:g}" if ge is not None and le is not None else ""
+    if le is None or (ge is None and gt is None):
+        return ""
+    return f"; allowed range {ge:g}..{le:g}" if ge is not None else f"; allowed > {gt:g}..{le:g}"
 
 
 def _score_cmd(method: str, angles: Path, as_json: bool) -> None:
@@ -212,6 +228,39 @@ def rula_cmd(
 ) -> None:
     """RULA score of postures given as angles in a JSON file."""
     _score_cmd("rula", angles, as_json)
+
+
+@ergo_app.command("niosh-composite")
+def niosh_composite_cmd(
+    tasks: Path = typer.Option(..., "--tasks", help='JSON {"duration_h": h, "tasks": [...]}'),
+    as_json: bool = typer.Option(False, "--json", help="print JSON"),
+) -> None:
+    """Composite lifting index (CLI) of a multi-task job."""
+    raw = _read_json("--tasks", tasks)
+    try:
+        job = NioshJobInput.model_validate(raw)
+    except ValidationError as err:
+        _fail(_problems("--tasks", err, (NioshTaskInput, NioshJobInput)))
+    results, comp = job.composite()
+    if as_json:
+        doc = {
+            "cli": comp.cli,
+            "risk": niosh.risk_band(comp.cli),
+            "order": list(comp.order),
+            "stli": list(comp.stli),
+            "delta_li": list(comp.delta_li),
+            "reasons": list(comp.reasons),
+            "tasks": [{"origin": _end_json(r.origin), "destination": _end_json(r.destination)}
+                      for r in results],
+        }  # fmt: skip
+        typer.echo(json.dumps(doc, indent=2))
+        return
+    for i, r in enumerate(results):
+        typer.echo(f"task {i}:\n{_niosh_text(r)}")
+    cli_s = f"{comp.cli:.2f}" if comp.cli is not None else "none"
+    typer.echo(f"composite LI: {cli_s} ({niosh.risk_band(comp.cli)}); order {list(comp.order)}")
+    for r in comp.reasons:
+        typer.echo(f"  reason: {r}")
 
 
 def register(app: typer.Typer) -> None:

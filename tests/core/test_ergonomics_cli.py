@@ -74,3 +74,22 @@ def test_angles_file_problems_exit_2(tmp_path):
     assert len(lines) == 2
     assert "trunk_flex_deg" in lines[0] and "allowed range -90..180" in lines[0]
     assert lines[1] == "--angles elbow: unknown field"
+
+
+def test_niosh_composite(tmp_path):
+    # the 2-task job worked in test_ergonomics_niosh: CLI = 0.76445 + 0.016288 = 0.78074
+    f = tmp_path / "job.json"
+    t0 = {"load_kg": 10, "h_cm": 25, "v_cm": 75, "d_cm": 25, "freq_per_min": 1, "coupling": "good"}
+    t1 = dict(t0, load_kg=8, h_cm=50, freq_per_min=2)
+    f.write_text(json.dumps({"duration_h": 1.0, "tasks": [t0, t1]}))
+    r = run("niosh-composite", "--tasks", str(f), "--json")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["cli"] == pytest.approx(0.78074, rel=1e-4) and doc["order"] == [1, 0]
+    f.write_text(json.dumps({"duration_h": 9, "tasks": [dict(t0, load_kg=0)]}))
+    r = run("niosh-composite", "--tasks", str(f))
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [
+        "--tasks duration_h: input should be less than or equal to 8; allowed range 0..8",
+        "--tasks tasks.0.load_kg: input should be greater than 0; allowed > 0..100",
+    ]
