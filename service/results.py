@@ -12,15 +12,9 @@ import numpy as np
 
 from service.schemas import ComparisonRow
 
-# Lower is better for each; the first key present in every executable row decides first.
-DEFAULT_RANK_BY = [
-    "ergo/lifting_index",
-    "ergo/niosh_li",
-    "ergo/l4l5_compression_peak_n",
-    "ergo/l4l5_compression_n",
-    "ergo/reba_score",
-    "ergo/rula_score",
-]
+# The documented rule of core.ergonomics.rank (mirrored here: HTTP handlers cannot import the
+# engine, and the service reaches core only through core.runner, which would load JAX).
+DEFAULT_RANK_BY = ["ergo/niosh_li", "ergo/reba_peak", "ergo/l4l5_compression_peak_n"]
 GATE = "phys/success"
 
 
@@ -53,20 +47,42 @@ def executable(metrics: dict[str, Any]) -> bool:
     return bool(v) if isinstance(v, bool | int | float) else False
 
 
+def _li_key(m: dict[str, Any]) -> tuple[int, float]:
+    """NIOSH LI rounded to 0.01; 'not applicable' after every numeric LI, out of range last."""
+    li = _num(m.get("ergo/niosh_li"))
+    if li is not None:
+        return 0, round(li, 2)
+    return (
+        (1, 0.0) if str(m.get("ergo/niosh_status", "")).startswith("not applicable") else (2, 0.0)
+    )
+
+
+def _default_key(m: dict[str, Any]) -> tuple[Any, ...]:
+    reba = _num(m.get("ergo/reba_peak"))
+    comp = _num(m.get("ergo/l4l5_compression_peak_n"))
+    return (*_li_key(m), math.inf if reba is None else reba,
+            math.inf if comp is None else round(comp))  # fmt: skip
+
+
 def rank_rows(
     rows: list[dict[str, Any]], rank_by: list[str] | None
 ) -> tuple[list[dict[str, Any]], list[str]]:
-    """Executable variants first; within each group lexicographic by the rank keys (lower
-    is better, missing = worst), then by name. Returns rows with `rank` and the keys used."""
-    keys = rank_by or [k for k in DEFAULT_RANK_BY if any(k in r["metrics"] for r in rows)]
+    """Executable variants first, ordered by NIOSH LI, REBA peak, L4/L5 compression peak (or
+    lexicographically by `rank_by` keys, lower is better, missing worst), then job id;
+    non-executable variants last in job-id order. Returns rows with `rank`, and the keys."""
+    keys = rank_by or DEFAULT_RANK_BY
 
-    def sort_key(r: dict[str, Any]) -> tuple[Any, ...]:
-        vals = tuple(
-            (0, v) if (v := _num(r["metrics"].get(k))) is not None else (1, 0.0) for k in keys
-        )
-        return (0 if r["executable"] else 1, *vals, r["spec_name"], str(r["job_id"]))
+    def key(r: dict[str, Any]) -> tuple[Any, ...]:
+        m = r["metrics"]
+        if rank_by is None:
+            vals: tuple[Any, ...] = _default_key(m)
+        else:
+            vals = tuple(math.inf if (v := _num(m.get(k))) is None else v for k in rank_by)
+        return (*vals, str(r["job_id"]))
 
-    ordered = sorted(rows, key=sort_key)
+    ok = sorted((r for r in rows if r["executable"]), key=key)
+    bad = sorted((r for r in rows if not r["executable"]), key=lambda r: str(r["job_id"]))
+    ordered = ok + bad
     for i, r in enumerate(ordered, start=1):
         r["rank"] = i
     return ordered, keys

@@ -134,27 +134,64 @@ async def test_result_trajectory_report(app_and_client, job_body) -> None:
 
 async def test_comparison_ranks_executable_first(app_and_client, job_body) -> None:
     app, client = app_and_client
-    # low LI but not executable -> ranked after every executable variant
+    # lowest LI but not executable -> ranked after every executable variant
     a = await _run_job(
-        app, client, job_body, "a-fails", {"phys/success": False}, {"ergo/lifting_index": 0.5}
+        app, client, job_body, "a-fails", {"phys/success": False}, {"ergo/niosh_li": 0.5}
     )
     b = await _run_job(
-        app, client, job_body, "b-li-1.2", {"phys/success": True}, {"ergo/lifting_index": 1.2}
+        app,
+        client,
+        job_body,
+        "b-li-1.2",
+        {"phys/success": True},
+        {"ergo/niosh_li": 1.2, "ergo/reba_peak": 3},
     )
+    # c and d tie on LI at 0.01 (0.904 -> 0.90, 0.899 -> 0.90): REBA peak decides, d first
     c = await _run_job(
-        app, client, job_body, "c-li-0.9", {"phys/success": True}, {"ergo/lifting_index": 0.9}
+        app,
+        client,
+        job_body,
+        "c-li-0.9",
+        {"phys/success": True},
+        {"ergo/niosh_li": 0.904, "ergo/reba_peak": 6},
     )
-    r = await client.post("/v1/comparisons", json={"job_ids": [a, b, c]}, headers=auth())
+    d = await _run_job(
+        app,
+        client,
+        job_body,
+        "d-li-0.9",
+        {"phys/success": True},
+        {"ergo/niosh_li": 0.899, "ergo/reba_peak": 4},
+    )
+    # no lift: LI null, 'not applicable' -> after every numeric LI, before none
+    e = await _run_job(
+        app,
+        client,
+        job_body,
+        "e-no-lift",
+        {"phys/success": True},
+        {
+            "ergo/niosh_li": None,
+            "ergo/niosh_status": "not applicable (no lift)",
+            "ergo/reba_peak": 1,
+        },
+    )
+    ids = [a, b, c, d, e]
+    r = await client.post("/v1/comparisons", json={"job_ids": ids}, headers=auth())
     assert r.status_code == 200, r.text
     doc = r.json()
-    assert doc["ranking"] == [c, b, a] and doc["rank_by"] == ["ergo/lifting_index"]
-    assert [row["executable"] for row in doc["rows"]] == [True, True, False]
-    csv_r = await client.post(
-        "/v1/comparisons?format=csv", json={"job_ids": [a, b, c]}, headers=auth()
-    )
+    assert doc["ranking"] == [d, c, b, e, a]
+    assert [row["executable"] for row in doc["rows"]] == [True, True, True, True, False]
+    assert [row["rank"] for row in doc["rows"]] == [1, 2, 3, 4, 5]
+    csv_r = await client.post("/v1/comparisons?format=csv", json={"job_ids": ids}, headers=auth())
     assert csv_r.headers["content-type"].startswith("text/csv")
     rows = list(csv.DictReader(io.StringIO(csv_r.text)))
-    assert [r_["job_id"] for r_ in rows] == [c, b, a] and rows[0]["ergo/lifting_index"] == "0.9"
+    assert [r_["job_id"] for r_ in rows] == [d, c, b, e, a]
+    assert rows[0]["ergo/niosh_li"] == "0.899" and rows[0]["ergo/reba_peak"] == "4"
+    by_reba = await client.post(
+        "/v1/comparisons", json={"job_ids": ids, "rank_by": ["ergo/reba_peak"]}, headers=auth()
+    )
+    assert by_reba.json()["ranking"] == [e, b, d, c, a]  # REBA 1, 3, 4, 6; a still last
     queued = (await client.post("/v1/jobs", json=job_body, headers=auth())).json()["id"]
     r = await client.post("/v1/comparisons", json={"job_ids": [a, queued]}, headers=auth())
     assert r.status_code == 409
