@@ -106,6 +106,11 @@ def evaluate_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]
     qpos = np.asarray(arrays["qpos"], float)
     tau, torque_source = _hinge_torques(arrays, len(facts.hinge_names))
     kp = np.asarray(arrays["keypoint_pos"], float)
+    bad = [k for k, a in (("qpos", qpos), ("tau", tau), ("keypoint_pos", kp))
+           if not np.isfinite(a).all()]  # fmt: skip
+    if bad:
+        why = f"not scored: non-finite values in {', '.join(bad)} (a diverged rollout)"
+        return ErgoReport({"ergo/status": why, "ergo/niosh_li": None}, {})
     n = qpos.shape[0]
     adr = facts.hinge_qpos_adr
     adr = 7 + np.arange(len(facts.hinge_names)) if adr is None else np.asarray(adr, int)
@@ -119,6 +124,7 @@ def evaluate_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]
     adders = _adders(spec, facts, hold, pa, load_kg)
     rb, ru = reba.score(pa, adders), rula.score(pa, adders)
     out: dict[str, Any] = {
+        "ergo/status": "scored",
         "ergo/load_kg": load_kg,
         "ergo/frames": n,
         "ergo/dt_s": facts.dt_s,

@@ -166,3 +166,12 @@ def test_activity_adders_from_the_timeline(spec, facts, arrays):
     # frames 6..: trunk 90 -> 4: Table A[n1][t4][l1] 3 + 10 kg (+1) = 4; B 2; C[4][2] 4; + rapid
     assert rep.series["reba"][-1] == 5
     assert rep.series["reba"][0] == 4  # frame 0 (trunk 30) lies within 0.25 s of the swing
+
+
+def test_diverged_rollout_is_not_scored(spec, facts, arrays):
+    a = dict(arrays, qpos=arrays["qpos"].copy())
+    a["qpos"][3, 10] = np.nan
+    s = score_rollout(spec, facts, a, EVENTS)
+    assert s["ergo/status"].startswith("not scored") and "qpos" in s["ergo/status"]
+    json.dumps(s, allow_nan=False)
+    assert score_rollout(spec, facts, arrays, EVENTS)["ergo/status"] == "scored"
