@@ -1,1 +1,223 @@
 """Build the simulation model (MjModel + MJX model + name tables) from a variant spec."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from mujoco import mjx
+
+from core import mjx_patches
+from core.body.humanoid import ARMATURE_KGM2, add_humanoid
+from core.body.joints import HINGE_NAMES, LUMBAR_NAMES, torque_limits_nm
+from core.scene.checks import check_buildable
+from core.scene.errors import BuildError
+from core.scene.scene import add_contact_pairs, add_scene, contact_pairs
+from core.spec import VariantSpec
+
+mjx_patches.apply()
+
+KEYPOINTS: tuple[str, ...] = ("l_foot", "r_foot", "l_palm", "r_palm")
+RESIDUAL_NAMES: tuple[str, ...] = ("res_fx", "res_fy", "res_fz", "res_mx", "res_my", "res_mz")
+GRAVITY_M_S2 = 9.81
+SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)  # MuJoCo's default impedance curve
+BASE_TIMECONST_S = 0.02  # MuJoCo's default contact time constant, raised to 2 * timestep
+PD_HOLD_RAD = 0.25  # kp = torque limit / PD_HOLD_RAD (full torque at 0.25 rad error)
+PD_DAMPING_RATIO = 1.0  # kd >= critical damping of the joint's own effective inertia ...
+PD_KP_H_OVER_KD = 1.0  # ... and kd >= kp * timestep / 1.0: with kd integrated implicitly, the
+# explicit spring is then stable even for light joints (first-order limit kp * h / kd < 2)
+
+__all__ = ["HINGE_NAMES", "KEYPOINTS", "BuildError", "SimModel", "build"]
+
+
+@dataclass(frozen=True)
+class SimModel:
+    """Everything built once per variant on the host; arrays only after this (see INTERFACES)."""
+
+    spec: VariantSpec
+    mj_model: mujoco.MjModel
+    mjx_model: mjx.Model
+    body_mass_kg: float
+    stature_m: float
+    hinge_names: tuple[str, ...]
+    hinge_qpos_adr: np.ndarray
+    hinge_dof_adr: np.ndarray
+    object_qpos_adr: int
+    object_dof_adr: int
+    keypoint_site_ids: np.ndarray
+    site_ids: dict[str, int]
+    body_ids: dict[str, int]
+    geom_ids: dict[str, int]
+    lumbar_hinge_idx: np.ndarray
+    torque_limit: np.ndarray
+    residual_limit: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    qpos_stand: np.ndarray
+    settings: dict = field(default_factory=dict)
+    segment_mass_kg: dict[str, float] = field(default_factory=dict)
+    contact_pairs: tuple[tuple[str, str, float, str], ...] = ()
+
+
+def _names(m: mujoco.MjModel, objtype, count: int) -> dict[str, int]:
+    out = {}
+    for i in range(count):
+        name = mujoco.mj_id2name(m, objtype, i)
+        if name:
+            out[name] = i
+    return out
+
+
+def _options(spec_mj: mujoco.MjSpec, spec: VariantSpec) -> float:
+    ex = spec.execution
+    timestep_s = ex.dt_s / ex.substeps
+    opt = spec_mj.option
+    opt.timestep = timestep_s
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
+    opt.iterations = ex.solver_iterations
+    opt.ls_iterations = ex.ls_iterations
+    opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.gravity = (0.0, 0.0, -GRAVITY_M_S2)
+    # no self-collision and no implicit geom-geom contacts: only the explicit pairs collide
+    spec_mj.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
+    return timestep_s
+
+
+def _actuators(spec_mj: mujoco.MjSpec, torque_limit: np.ndarray, residual_limit: np.ndarray):
+    for name, lim in zip(HINGE_NAMES, torque_limit, strict=True):
+        a = spec_mj.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.set_to_motor()
+        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.ctrlrange = (-float(lim), float(lim))
+    for k, (name, lim) in enumerate(zip(RESIDUAL_NAMES, residual_limit, strict=True)):
+        a = spec_mj.add_actuator(name=name, target="root", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.set_to_motor()
+        gear = np.zeros(6)
+        gear[k] = 1.0
+        a.gear = gear
+        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.ctrlrange = (-float(lim), float(lim))
+
+
+def _compile(spec_mj: mujoco.MjSpec) -> mujoco.MjModel:
+    try:
+        return spec_mj.compile()
+    except ValueError as exc:  # MuJoCo compile errors: report as a build problem
+        raise BuildError([f"(model): MuJoCo could not compile the model: {exc}"]) from None
+
+
+def _no_geom_contacts(m: mujoco.MjModel) -> None:
+    m.geom_contype[:] = 0
+    m.geom_conaffinity[:] = 0
+
+
+STAND_SINK_M = 0.002  # start the soles and the box this deep in their supports: both MuJoCo C
+# and MJX then see the resting contacts from the first step (at exactly 0 m they disagree)
+
+
+def _stand_pose(m: mujoco.MjModel, spec: VariantSpec, pelvis_z: float, obj_adr: int):
+    q = m.qpos0.copy()
+    q[0:3] = (0.0, 0.0, pelvis_z - STAND_SINK_M)
+    q[3:7] = (1.0, 0.0, 0.0, 0.0)
+    (x, y), h = spec.scene.pickup.position_m, spec.scene.pickup.height_m
+    q[obj_adr : obj_adr + 3] = (x, y, h + spec.object.size_m[2] / 2 - STAND_SINK_M / 4)
+    q[obj_adr + 3 : obj_adr + 7] = (1.0, 0.0, 0.0, 0.0)
+    return q
+
+
+def _pd_gains(m, qpos, dof_adr, torque_limit, timestep_s):
+    """kp from strength; kd critical for the joint's effective inertia (diagonal of M at the
+    stand pose) or larger where needed to keep the explicit spring stable at this timestep."""
+    d = mujoco.MjData(m)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(m, d)
+    full = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, full)
+    inertia = np.diag(full)[dof_adr]
+    kp = torque_limit / PD_HOLD_RAD
+    kd = np.maximum(
+        2.0 * PD_DAMPING_RATIO * np.sqrt(kp * inertia), kp * timestep_s / PD_KP_H_OVER_KD
+    )
+    return kp, kd, inertia
+
+
+def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
+    """Build the humanoid + scene model for a spec (host work, once per variant).
+
+    Args:
+      spec: a validated VariantSpec.
+      base_dir: directory relative mesh paths in the spec are resolved against.
+    Returns:
+      SimModel (see docs/INTERFACES.md). Raises BuildError for unbuildable geometry."""
+    check_buildable(spec)
+    stature_m, mass_kg = spec.worker.resolved()
+    spec_mj = mujoco.MjSpec()
+    spec_mj.modelname = "exechoi"
+    timestep_s = _options(spec_mj, spec)
+    info = add_humanoid(spec_mj, stature_m, mass_kg, spec.worker.sex)
+    add_scene(spec_mj, spec.scene, spec.object, base_dir)
+    timeconst_s = max(BASE_TIMECONST_S, 2.0 * timestep_s)
+    pairs = contact_pairs(spec.scene, spec.object)
+    add_contact_pairs(spec_mj, pairs, (timeconst_s, 1.0), SOLIMP)
+    torque_limit = torque_limits_nm(mass_kg)
+    weight_n = mass_kg * GRAVITY_M_S2
+    residual_limit = np.full(6, spec.execution.residual_bound_bw * weight_n)
+    _actuators(spec_mj, torque_limit, residual_limit)
+    m = _compile(spec_mj)
+    _no_geom_contacts(m)
+    hinge_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in HINGE_NAMES]
+    hinge_qpos_adr = m.jnt_qposadr[hinge_ids].astype(int)
+    hinge_dof_adr = m.jnt_dofadr[hinge_ids].astype(int)
+    obj_j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_root")
+    obj_qadr, obj_dadr = int(m.jnt_qposadr[obj_j]), int(m.jnt_dofadr[obj_j])
+    qpos_stand = _stand_pose(m, spec, info.pelvis_height_m, obj_qadr)
+    kp, kd, inertia = _pd_gains(m, qpos_stand, hinge_dof_adr, torque_limit, timestep_s)
+    m.dof_damping[hinge_dof_adr] = kd
+    site_ids = _names(m, mujoco.mjtObj.mjOBJ_SITE, m.nsite)
+    settings = {
+        "dt_s": spec.execution.dt_s,
+        "substeps": spec.execution.substeps,
+        "timestep_s": timestep_s,
+        "integrator": "implicitfast",
+        "solver": "newton",
+        "iterations": spec.execution.solver_iterations,
+        "ls_iterations": spec.execution.ls_iterations,
+        "cone": "pyramidal",
+        "condim": 3,
+        "solref": [timeconst_s, 1.0],
+        "solimp": list(SOLIMP),
+        "impratio": float(m.opt.impratio),
+        "friction": {f"{p.geom1}/{p.geom2}": p.friction for p in pairs},
+        "armature_kgm2": ARMATURE_KGM2,
+        "pd": {"hold_rad": PD_HOLD_RAD, "zeta": PD_DAMPING_RATIO, "kp_h_over_kd": PD_KP_H_OVER_KD},
+        "mjx_patches": ["closest_segment_point_plane_guard", "solver_fixed_scan"],
+        "mujoco": mujoco.__version__,
+    }
+    return SimModel(
+        spec=spec,
+        mj_model=m,
+        mjx_model=mjx.put_model(m),
+        body_mass_kg=float(np.sum(m.body_mass[1 : m.body("object").id])),
+        stature_m=stature_m,
+        hinge_names=HINGE_NAMES,
+        hinge_qpos_adr=hinge_qpos_adr,
+        hinge_dof_adr=hinge_dof_adr,
+        object_qpos_adr=obj_qadr,
+        object_dof_adr=obj_dadr,
+        keypoint_site_ids=np.array([site_ids[k] for k in KEYPOINTS], int),
+        site_ids=site_ids,
+        body_ids=_names(m, mujoco.mjtObj.mjOBJ_BODY, m.nbody),
+        geom_ids=_names(m, mujoco.mjtObj.mjOBJ_GEOM, m.ngeom),
+        lumbar_hinge_idx=np.array([HINGE_NAMES.index(n) for n in LUMBAR_NAMES], int),
+        torque_limit=torque_limit,
+        residual_limit=residual_limit,
+        kp=kp,
+        kd=kd,
+        qpos_stand=qpos_stand,
+        settings=settings,
+        segment_mass_kg=dict(info.segment_mass_kg),
+        contact_pairs=tuple((p.geom1, p.geom2, p.friction, p.friction_source) for p in pairs),
+    )

@@ -1,0 +1,50 @@
+"""Mesh obstacles: load with trimesh and split into convex pieces MuJoCo/MJX can collide."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from core.scene.errors import BuildError
+
+MAX_PIECES = 16  # convex pieces per mesh obstacle (MJX cost grows with every mesh)
+MAX_PIECE_VERTS = 64  # MJX convex meshes should stay small
+
+
+def resolve_mesh_path(mesh: str, base_dir: str | Path) -> Path:
+    p = Path(mesh)
+    return p if p.is_absolute() else Path(base_dir) / p
+
+
+def convex_pieces(path: Path, scale: float, field: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(vertices (V,3), faces (F,3)) of the convex hulls of the mesh's connected parts.
+
+    A non-convex connected part is replaced by its convex hull (conservative for clearance);
+    raises BuildError naming `field` when the file cannot be read or has no volume."""
+    try:
+        loaded = trimesh.load(str(path), force="mesh")
+    except Exception as exc:  # trimesh raises many types for bad files
+        raise BuildError([f"{field}: cannot load mesh {path}: {exc}"]) from None
+    if not isinstance(loaded, trimesh.Trimesh) or len(loaded.vertices) < 4:
+        raise BuildError([f"{field}: mesh {path} has no triangles"])
+    loaded.apply_scale(scale)
+    parts = loaded.split(only_watertight=False) or [loaded]
+    if len(parts) > MAX_PIECES:
+        parts = sorted(parts, key=lambda m: -m.convex_hull.volume)[:MAX_PIECES]
+    pieces = []
+    for part in parts:
+        try:
+            hull = part.convex_hull
+        except Exception:  # degenerate (flat) part: qhull fails
+            continue
+        if hull.volume <= 1e-9:
+            continue
+        if len(hull.vertices) > MAX_PIECE_VERTS:
+            hull = hull.simplify_quadric_decimation(face_count=2 * MAX_PIECE_VERTS - 4)
+            hull = hull.convex_hull
+        pieces.append((np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int32)))
+    if not pieces:
+        raise BuildError([f"{field}: mesh {path} has no convex part with volume"])
+    return pieces

@@ -1,0 +1,89 @@
+"""core.model.build: the contract of docs/INTERFACES.md, C-vs-MJX agreement, standing, falls."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from core.model import HINGE_NAMES, KEYPOINTS, BuildError, build
+from core.spec import parse_spec
+
+CONTRACT_HINGES = ["lumbar_flex", "lumbar_bend", "lumbar_twist", "neck_flex", "neck_twist", "l_shoulder_flex", "l_shoulder_abd", "l_shoulder_rot", "l_elbow_flex", "l_wrist_flex", "l_wrist_dev", "r_shoulder_flex", "r_shoulder_abd", "r_shoulder_rot", "r_elbow_flex", "r_wrist_flex", "r_wrist_dev", "l_hip_flex", "l_hip_abd", "l_hip_rot", "l_knee_flex", "l_ankle_flex", "l_ankle_inv", "r_hip_flex", "r_hip_abd", "r_hip_rot", "r_knee_flex", "r_ankle_flex", "r_ankle_inv"]
+
+
+def test_layout_matches_contract(sim_small):
+    m = sim_small.mj_model
+    assert (m.nq, m.nv, m.nu) == (43, 41, 35)
+    assert list(HINGE_NAMES) == CONTRACT_HINGES
+    assert sim_small.hinge_names == HINGE_NAMES
+    # hinges follow the free root in contract order: qpos 7..35, dofs 6..34
+    np.testing.assert_array_equal(sim_small.hinge_qpos_adr, np.arange(7, 36))
+    np.testing.assert_array_equal(sim_small.hinge_dof_adr, np.arange(6, 35))
+    assert (sim_small.object_qpos_adr, sim_small.object_dof_adr) == (36, 35)
+    names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(m.nu)]
+    assert names == [*CONTRACT_HINGES, "res_fx", "res_fy", "res_fz", "res_mx", "res_my", "res_mz"]
+    assert KEYPOINTS == ("l_foot", "r_foot", "l_palm", "r_palm")
+    for k, sid in zip(KEYPOINTS, sim_small.keypoint_site_ids, strict=True):
+        assert mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, int(sid)) == k
+    for s in ("l_heel", "l_toe", "r_heel", "r_toe"):
+        assert s in sim_small.site_ids
+    for g in (
+        "floor",
+        "pickup",
+        "platform",
+        "object_geom",
+        "l_foot_geom",
+        "l_palm_geom",
+        "pelvis_geom",
+        "l_shank_geom",
+    ):
+        assert g in sim_small.geom_ids
+    lumbar = [HINGE_NAMES[i] for i in sim_small.lumbar_hinge_idx]
+    assert lumbar == ["lumbar_flex", "lumbar_bend", "lumbar_twist"]
+    assert sim_small.qpos_stand.shape == (43,)
+    assert sim_small.kp.shape == sim_small.kd.shape == sim_small.torque_limit.shape == (29,)
+    np.testing.assert_allclose(m.dof_damping[sim_small.hinge_dof_adr], sim_small.kd)
+    # residual bound 0.05 BW for an 86.36 kg worker: 0.05 * 86.36 * 9.81 = 42.36 N
+    np.testing.assert_allclose(sim_small.residual_limit, 42.36, atol=0.01)
+    np.testing.assert_allclose(m.actuator_ctrlrange[29:, 1], sim_small.residual_limit)
+    np.testing.assert_allclose(m.actuator_ctrlrange[:29, 1], sim_small.torque_limit)
+
+
+def test_only_explicit_pairs_collide(sim_small):
+    m = sim_small.mj_model
+    assert not m.geom_contype.any() and not m.geom_conaffinity.any()
+    assert m.npair == len(sim_small.contact_pairs) > 0
+    d = mujoco.MjData(m)
+    d.qpos[:] = sim_small.qpos_stand
+    mujoco.mj_forward(m, d)
+    for c in d.contact[: d.ncon]:
+        assert c.exclude == 0
+    # resting contacts at the stand pose: 8 sole spheres + 4 box-on-pickup corners
+    assert d.ncon == 12
+
+
+def test_settings_recorded(sim_small):
+    st = sim_small.settings
+    assert st["solver"] == "newton" and st["integrator"] == "implicitfast"
+    assert st["iterations"] == 4 and st["ls_iterations"] == 8
+    # dt = 0.033333 s / 2 substeps
+    assert st["timestep_s"] == pytest.approx(0.0166665)
+    assert sim_small.mj_model.opt.timestep == pytest.approx(0.0166665)
+    assert sim_small.mj_model.opt.iterations == 4
+
+
+def test_bad_geometry_is_a_build_error(small_spec_data):
+    data = {**small_spec_data, "scene": dict(small_spec_data["scene"])}
+    data["scene"]["obstacles"] = [
+        {"kind": "box", "size_m": [0.4, 0.4, 0.6], "position_m": [2.2, 0.0, 0.3]}
+    ]
+    with pytest.raises(BuildError) as exc:
+        build(parse_spec(data))
+    assert any(
+        p.startswith("scene.platform: intersects scene.obstacles.0") for p in exc.value.problems
+    )
+    data = {**small_spec_data, "object": {**small_spec_data["object"], "size_m": [0.3, 0.7, 0.3]}}
+    with pytest.raises(BuildError) as exc:
+        build(parse_spec(data))
+    assert exc.value.problems[0].startswith("object.size_m: the 0.30 x 0.70 m box does not fit")
