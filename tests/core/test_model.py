@@ -9,7 +9,15 @@ import pytest
 from core.model import HINGE_NAMES, KEYPOINTS, BuildError, build
 from core.spec import parse_spec
 
-CONTRACT_HINGES = ["lumbar_flex", "lumbar_bend", "lumbar_twist", "neck_flex", "neck_twist", "l_shoulder_flex", "l_shoulder_abd", "l_shoulder_rot", "l_elbow_flex", "l_wrist_flex", "l_wrist_dev", "r_shoulder_flex", "r_shoulder_abd", "r_shoulder_rot", "r_elbow_flex", "r_wrist_flex", "r_wrist_dev", "l_hip_flex", "l_hip_abd", "l_hip_rot", "l_knee_flex", "l_ankle_flex", "l_ankle_inv", "r_hip_flex", "r_hip_abd", "r_hip_rot", "r_knee_flex", "r_ankle_flex", "r_ankle_inv"]
+# copied from docs/INTERFACES.md (the order is the contract)
+_CONTRACT_TEXT = """
+lumbar_flex lumbar_bend lumbar_twist neck_flex neck_twist
+l_shoulder_flex l_shoulder_abd l_shoulder_rot l_elbow_flex l_wrist_flex l_wrist_dev
+r_shoulder_flex r_shoulder_abd r_shoulder_rot r_elbow_flex r_wrist_flex r_wrist_dev
+l_hip_flex l_hip_abd l_hip_rot l_knee_flex l_ankle_flex l_ankle_inv
+r_hip_flex r_hip_abd r_hip_rot r_knee_flex r_ankle_flex r_ankle_inv
+"""
+CONTRACT_HINGES = _CONTRACT_TEXT.split()
 
 
 def test_layout_matches_contract(sim_small):
