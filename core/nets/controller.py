@@ -10,6 +10,7 @@ from typing import NamedTuple
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from core.nets.bsnn import BSNN, constant_schedule, schedule_loss
@@ -120,10 +121,10 @@ def init(
         tau_init_s=c.tau_init_s,
     )
     if torque_limit_nm is None:
-        eps = jnp.full((dims.n_act,), c.eps_tau_frac)
+        eps = np.full((dims.n_act,), c.eps_tau_frac, np.float32)
     else:
-        lim = jnp.asarray(torque_limit_nm, jnp.float32)
-        if lim.shape != (dims.n_act,) or not bool(jnp.all(lim > 0)):
+        lim = np.asarray(torque_limit_nm, np.float32)  # host data: concrete, checked here
+        if lim.shape != (dims.n_act,) or not np.all(lim > 0):
             raise ValueError(
                 f"torque_limit_nm: shape {lim.shape}, expected ({dims.n_act},)"
                 " with every entry > 0 N·m"

@@ -45,7 +45,7 @@ class LiMN(eqx.Module):
         """A fresh cell; time constants start at tau_init_s, attractor A ~ U(−1, 1)."""
         k_gate, k_a = jax.random.split(key)
         gate = mlp(d_h + z_dim, d_h, width, depth, key=k_gate)
-        tau_raw = jnp.full((d_h,), _inv_softplus(tau_init_s - tau_min_s))
+        tau_raw = jnp.full((d_h,), _inv_softplus(tau_init_s - tau_min_s), jnp.float32)
         attractor = jax.random.uniform(k_a, (d_h,), minval=-1.0, maxval=1.0)
         return cls(gate, tau_raw, attractor, dt_s, tau_min_s, d_h)
 

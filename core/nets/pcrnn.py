@@ -7,6 +7,7 @@ import math
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
 from core.nets.mlp import mlp
@@ -42,9 +43,9 @@ class PCRNN(eqx.Module):
         """A fresh PCRNN whose outputs are Δτ = 0, α_d = 1 for every input."""
         u = (1.0 - alpha_min) / (alpha_max - alpha_min)  # σ(b) = u gives α_d = 1
         b_alpha = math.log(u / (1.0 - u))
-        bias = jnp.concatenate([jnp.zeros(n_act), jnp.full((n_act,), b_alpha)])
+        bias = jnp.concatenate([jnp.zeros(n_act), jnp.full((n_act,), b_alpha, jnp.float32)])
         net = mlp(zt_dim, 2 * n_act, width, depth, key=key, zero_last=True, final_bias=bias)
-        eps = jnp.broadcast_to(jnp.asarray(eps_tau, jnp.float32), (n_act,))
+        eps = jnp.broadcast_to(jnp.asarray(np.asarray(eps_tau, np.float32)), (n_act,))
         return cls(net, eps, alpha_min, alpha_max, n_act)
 
     def __call__(self, z_tilde: Array) -> tuple[Array, Array]:

@@ -1,0 +1,456 @@
+"""Module B networks: bounds, budgets, PD inertia, exact inverse dynamics, distillation,
+ablation switches and weight files (core.nets)."""
+
+from __future__ import annotations
+
+import functools
+import json
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+from core.nets import (
+    BSNN,
+    METHODS,
+    AnalyticPrior,
+    LagBioPN,
+    NetConfig,
+    NetDims,
+    StepInputs,
+    Switches,
+    constant_schedule,
+    dataset_dist_loss,
+    distill,
+    init,
+    load_controller,
+    load_prior,
+    make_feature,
+    prior_filename,
+    regularisers,
+    save_controller,
+    save_prior,
+    schedule_loss,
+    step,
+    trainable_filter,
+)
+from core.nets.lagbiopn import christoffel_cqd
+
+DIMS = NetDims(n_q=5, n_act=5, n_gates=4, n_ctx=2, n_prior=3, n_prior_ctx=1)
+CONST_W = (4.0, 2.0, 1.0, 1.0, 1.0, 1.0)
+CFG = NetConfig(width=16, depth=2, d_h=8, w_tot=3.0, const_weights=CONST_W)
+LIMITS_NM = jnp.array([10.0, 20.0, 50.0, 100.0, 200.0])
+H = 6
+
+
+def _inputs(key, dims: NetDims, scale: float = 1.0, lead: tuple[int, ...] = ()) -> StepInputs:
+    """Random StepInputs (entries ~ N(0, scale²)), optionally with leading axes."""
+    shapes = dict(
+        q=dims.n_q,
+        qdot=dims.n_q,
+        object_pose=7,
+        gates_chi=dims.n_gates,
+        scene_context=dims.n_ctx,
+        draft_q=dims.n_q,
+        draft_qdot=dims.n_q,
+        bio_q=dims.n_prior,
+        bio_qdot=dims.n_prior,
+        bio_qddot=dims.n_prior,
+        bio_ctx=dims.n_prior_ctx,
+    )
+    keys = jax.random.split(key, len(shapes))
+    return StepInputs(
+        **{
+            name: scale * jax.random.normal(k, (*lead, n))
+            for k, (name, n) in zip(keys, shapes.items(), strict=True)
+        }
+    )
+
+
+@eqx.filter_jit
+def _perturb(tree, key, scale):
+    """Add N(0, scale²) noise to every float leaf, so zero-initialised heads do something."""
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    keys = jax.random.split(key, len(leaves))
+    new = [
+        x + scale * jax.random.normal(k, x.shape, x.dtype) if eqx.is_inexact_array(x) else x
+        for x, k in zip(leaves, keys, strict=True)
+    ]
+    return jax.tree_util.tree_unflatten(treedef, new)
+
+
+@eqx.filter_jit
+def _vcall(fn, *xs):
+    """jit(vmap(fn)) over the leading axis of xs (fn: a module, bound method or closure)."""
+    return jax.vmap(fn)(*xs)
+
+
+def _same(a, b) -> bool:
+    """Same structure and bit-identical leaves."""
+    return bool(eqx.tree_equal(a, b))
+
+
+@functools.cache
+def _base_ctrl():
+    """One initialised bundle per session (init is eager and slow on the shared CPU)."""
+    return init(jax.random.PRNGKey(0), DIMS, CFG, torque_limit_nm=LIMITS_NM)
+
+
+@functools.cache
+def _ctrl(switches: Switches = Switches(), perturb: float = 0.0):
+    """The session's bundle with other switches and, optionally, every weight perturbed
+    (ε_τ kept at 0.1·limit)."""
+    c = _base_ctrl().with_switches(switches)
+    if perturb:
+        eps = c.pcrnn.eps_tau
+        c = _perturb(c, jax.random.PRNGKey(7), jnp.float32(perturb))
+        c = eqx.tree_at(lambda m: m.pcrnn.eps_tau, c, eps)
+    return c
+
+
+@eqx.filter_jit
+def _rollout(ctrl, inputs):
+    """Scan `step` over k = 0..H−1 from h_0 (how the execution loop will use it)."""
+
+    def body(h, inp):
+        out = step(ctrl, h, inp)
+        return out.h_next, out
+
+    _, outs = jax.lax.scan(body, ctrl.initial_memory(), inputs)
+    return outs
+
+
+def test_init_outputs_are_the_neutral_ones():
+    outs = _rollout(_ctrl(), _inputs(jax.random.PRNGKey(1), DIMS, 3.0, (H,)))
+    assert np.all(np.asarray(outs.delta_tau) == 0.0)
+    np.testing.assert_allclose(outs.alpha_d, 1.0, atol=1e-6)
+    # BSNN starts at the constant schedule: π = (4, 2, 1, 1, 1, 1)/10, w = 3·π.
+    np.testing.assert_allclose(outs.pi, np.tile([0.4, 0.2, 0.1, 0.1, 0.1, 0.1], (H, 1)), atol=1e-6)
+    np.testing.assert_allclose(outs.bio.lambda_bio, 0.5 * CFG.lambda_max, atol=1e-6)
+
+
+def test_init_leaves_are_not_weakly_typed():
+    # A weak-typed leaf turns strong after the first optimiser update, which would make the
+    # execution loop's jitted BPTT graph recompile once (minutes on this CPU).
+    weak = [
+        x.shape for x in jax.tree_util.tree_leaves(_base_ctrl()) if eqx.is_array(x) and x.weak_type
+    ]
+    assert weak == []
+
+
+def test_pcrnn_bounds_for_large_inputs():
+    ctrl = _ctrl(perturb=3.0)
+    zt = 1e4 * jax.random.normal(jax.random.PRNGKey(2), (512, ctrl.zt_dim))
+    dtau, alpha = _vcall(ctrl.pcrnn, zt)
+    eps = 0.1 * np.asarray(LIMITS_NM)  # ε_τ = eps_tau_frac · limit = 1, 2, 5, 10, 20 N·m
+    assert np.all(np.abs(dtau) <= eps) and np.all(np.isfinite(dtau))
+    assert np.all(alpha >= CFG.alpha_min) and np.all(alpha <= CFG.alpha_max)
+    assert np.max(np.abs(dtau) / eps) > 0.9  # the bound is reached, not trivially satisfied
+    assert np.ptp(alpha) > 0.5
+
+
+def test_bsnn_weights_nonnegative_and_on_budget():
+    ctrl = _ctrl(perturb=3.0)
+    zt = 1e3 * jax.random.normal(jax.random.PRNGKey(3), (512, ctrl.zt_dim))
+    pi, w = _vcall(ctrl.bsnn, zt)
+    assert np.all(w >= 0) and np.all(pi >= 0)
+    np.testing.assert_allclose(np.sum(w, axis=1), CFG.w_tot, rtol=1e-5)
+    np.testing.assert_allclose(np.sum(pi, axis=1), 1.0, rtol=1e-5)
+    hot = BSNN(ctrl.bsnn.net, temperature=10.0, w_tot=CFG.w_tot)
+    pi_hot, _ = _vcall(hot, zt[:8] * 1e-3)
+    pi_cold, _ = _vcall(ctrl.bsnn, zt[:8] * 1e-3)
+    ent = lambda p: -np.sum(p * np.log(np.maximum(p, 1e-30)), axis=1)  # noqa: E731
+    assert np.all(ent(pi_hot) > ent(pi_cold))  # higher temperature, flatter schedule
+
+
+def test_schedule_loss_hand_worked():
+    # π_0 uniform: H = log 6 = 1.791759; π_1 = (½, ½, 0, 0, 0, 0): H = log 2 = 0.693147.
+    # ‖π_1 − π_0‖² = 2·(1/3)² + 4·(1/6)² = 1/3.
+    # λ_ent = 0.1, λ_sm = 3: L = −0.1·2.484907 + 3·(1/3) = 0.7515093.
+    pis = jnp.array([[1 / 6] * 6, [0.5, 0.5, 0, 0, 0, 0]])
+    np.testing.assert_allclose(schedule_loss(pis, 0.1, 3.0), 0.7515093, rtol=1e-6)
+
+
+def test_mass_matrix_positive_definite_humanoid_size():
+    with jax.enable_x64(True):
+        prior = LagBioPN.init(
+            jax.random.PRNGKey(4),
+            29,
+            2,
+            10,
+            32,
+            2,
+            eps_m=1e-2,
+            inertia_scale=2.0,
+            potential_scale_j=1.0,
+            lambda_max=1.0,
+        )
+        prior = _perturb(prior, jax.random.PRNGKey(5), 1.0)
+        q = 3.0 * jax.random.normal(jax.random.PRNGKey(6), (64, 29), jnp.float64)
+        ctx = jax.random.normal(jax.random.PRNGKey(8), (64, 2), jnp.float64)
+        m = _vcall(prior.mass_matrix, q, ctx)
+        np.testing.assert_allclose(m, np.swapaxes(m, 1, 2), atol=1e-12)
+        eig = np.linalg.eigvalsh(np.asarray(m))
+        assert eig.min() >= 1e-2 * (1 - 1e-9)  # ≥ ε_M
+        assert eig.max() > 1.0  # L Lᵀ is not negligible
+
+
+# ---- 2-link planar arm, angles from the horizontal x axis, gravity −y ------------------------
+# Link i: mass m_i, length l_i, COM at lc_i from its joint, inertia I_i about its COM.
+#   M11 = m1 lc1² + m2 (l1² + lc2² + 2 l1 lc2 cos q2) + I1 + I2
+#   M12 = M21 = m2 (lc2² + l1 lc2 cos q2) + I2,   M22 = m2 lc2² + I2
+#   hc = m2 l1 lc2 sin q2:  (C q̇)_1 = −hc (2 q̇1 q̇2 + q̇2²),  (C q̇)_2 = hc q̇1²
+#   V = (m1 lc1 + m2 l1) g0 sin q1 + m2 lc2 g0 sin(q1 + q2)
+#   g_1 = (m1 lc1 + m2 l1) g0 cos q1 + m2 lc2 g0 cos(q1 + q2),  g_2 = m2 lc2 g0 cos(q1 + q2)
+ARM = dict(m1=1.3, m2=0.8, l1=0.5, lc1=0.22, lc2=0.3, i1=0.04, i2=0.02, g0=9.81)
+
+
+def _arm_m(q):
+    a = ARM
+    c2 = jnp.cos(q[1])
+    m11 = (
+        a["m1"] * a["lc1"] ** 2
+        + a["m2"] * (a["l1"] ** 2 + a["lc2"] ** 2 + 2 * a["l1"] * a["lc2"] * c2)
+        + a["i1"]
+        + a["i2"]
+    )
+    m12 = a["m2"] * (a["lc2"] ** 2 + a["l1"] * a["lc2"] * c2) + a["i2"]
+    m22 = a["m2"] * a["lc2"] ** 2 + a["i2"]
+    return jnp.array([[m11, m12], [m12, m22]])
+
+
+def _arm_v(q):
+    a = ARM
+    return a["g0"] * (
+        (a["m1"] * a["lc1"] + a["m2"] * a["l1"]) * jnp.sin(q[0])
+        + a["m2"] * a["lc2"] * jnp.sin(q[0] + q[1])
+    )
+
+
+def _arm_tau(q, qd, qdd):
+    """Closed-form inverse dynamics M q̈ + C q̇ + g of the arm above."""
+    a = ARM
+    hc = a["m2"] * a["l1"] * a["lc2"] * jnp.sin(q[1])
+    cqd = jnp.array([-hc * (2 * qd[0] * qd[1] + qd[1] ** 2), hc * qd[0] ** 2])
+    k1 = (a["m1"] * a["lc1"] + a["m2"] * a["l1"]) * a["g0"]
+    k2 = a["m2"] * a["lc2"] * a["g0"]
+    g = jnp.array([k1 * jnp.cos(q[0]) + k2 * jnp.cos(q[0] + q[1]), k2 * jnp.cos(q[0] + q[1])])
+    return _arm_m(q) @ qdd + cqd + g
+
+
+def _arm_states(key, n: int):
+    k1, k2, k3 = jax.random.split(key, 3)
+    q = jax.random.uniform(k1, (n, 2), minval=-np.pi, maxval=np.pi)
+    return q, jax.random.normal(k2, (n, 2)), 2.0 * jax.random.normal(k3, (n, 2))
+
+
+def test_tau_bio_equals_two_link_inverse_dynamics():
+    with jax.enable_x64(True):
+        eps = 1e-3
+        chol = lambda q: jnp.linalg.cholesky(_arm_m(q) - eps * jnp.eye(2))  # noqa: E731
+        prior = AnalyticPrior(chol, _arm_v, eps_m=eps)
+        q, qd, qdd = (x.astype(jnp.float64) for x in _arm_states(jax.random.PRNGKey(9), 32))
+        tau = _vcall(prior.tau_bio, q, qd, qdd)
+        want = _vcall(_arm_tau, q, qd, qdd)
+        assert float(jnp.max(jnp.abs(want))) > 5.0  # non-trivial torques
+        np.testing.assert_allclose(tau, want, rtol=1e-10, atol=1e-10)
+
+
+def test_christoffel_shortcut_matches_triple_sum():
+    with jax.enable_x64(True):
+        prior = LagBioPN.init(
+            jax.random.PRNGKey(10),
+            4,
+            0,
+            3,
+            16,
+            2,
+            eps_m=1e-2,
+            inertia_scale=1.0,
+            potential_scale_j=1.0,
+            lambda_max=1.0,
+        )
+        q = jax.random.normal(jax.random.PRNGKey(11), (4,), jnp.float64)
+        qd = jax.random.normal(jax.random.PRNGKey(12), (4,), jnp.float64)
+        both = eqx.filter_jit(
+            lambda p, q, qd: (
+                p.terms(q, qd, jnp.zeros(4))[1],
+                christoffel_cqd(p.mass_matrix, q, qd),
+            )
+        )
+        parts, ref = both(prior, q, qd)
+        assert float(jnp.max(jnp.abs(ref))) > 1e-3
+        np.testing.assert_allclose(parts["cqd"], ref, rtol=1e-9, atol=1e-12)
+
+
+def test_distillation_lowers_dist_loss_on_toy_teacher():
+    q, qd, qdd = _arm_states(jax.random.PRNGKey(13), 512)
+    tau = _vcall(_arm_tau, q, qd, qdd)  # teacher: the true arm's inverse dynamics
+    prior = LagBioPN.init(
+        jax.random.PRNGKey(14),
+        2,
+        0,
+        3,
+        32,
+        2,
+        eps_m=1e-3,
+        inertia_scale=1.0,
+        potential_scale_j=5.0,
+        lambda_max=1.0,
+    )
+    loss = eqx.filter_jit(dataset_dist_loss)
+    before = float(loss(prior, q, qd, qdd, tau))
+    fitted = distill(prior, q, qd, qdd, tau, 400, jax.random.PRNGKey(15), lr=3e-3, batch_size=128)
+    after = float(loss(fitted, q, qd, qdd, tau))
+    assert after < 0.1 * before, (before, after)
+    assert _same(fitted.gate, prior.gate)  # distillation trains ψ only
+
+
+@eqx.filter_jit
+def _opt_step(ctrl, inputs):
+    """One masked AdamW step (with weight decay, so untouched leaves would still move)."""
+    params, static = eqx.partition(ctrl, trainable_filter(ctrl))
+
+    def loss(p):
+        c = eqx.combine(p, static)
+        outs = _rollout(c, inputs)
+        reg = regularisers(c, outs, outs.delta_tau[:, :3] + 1.0, inputs.bio_qdot)
+        return (
+            jnp.sum(outs.delta_tau**2)
+            + jnp.sum(outs.alpha_d)
+            + jnp.sum(outs.weights[:, 0])
+            + jnp.sum(outs.h_next**2)
+            + reg["sch"]
+            + reg["bio"]
+            + reg["lambda"]
+        )
+
+    grads = eqx.filter_grad(loss)(params)
+    opt = optax.adamw(1e-2, weight_decay=0.1)
+    updates, _ = opt.update(grads, opt.init(params), params)
+    return eqx.combine(eqx.apply_updates(params, updates), static)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_switch_disables_part_and_its_parameters(method):
+    sw = Switches.for_method(method)
+    ctrl = _ctrl(sw, perturb=1.0)
+    inputs = _inputs(jax.random.PRNGKey(16), DIMS, 2.0, (H,))
+    outs = _rollout(ctrl, inputs)
+    reg = regularisers(ctrl, outs, jnp.ones((H, 3)), inputs.bio_qdot)
+    _, w_c = constant_schedule(CONST_W, CFG.w_tot)
+    # Each part: off -> neutral outputs exactly; on -> the outputs really move.
+    assert (np.all(np.asarray(outs.delta_tau) == 0) and np.all(np.asarray(outs.alpha_d) == 1)) == (
+        not sw.pcrnn
+    )
+    assert np.allclose(outs.weights, np.tile(w_c, (H, 1)), atol=1e-7) == (not sw.bsnn)
+    assert (float(reg["sch"]) == 0.0) == (not sw.bsnn)
+    assert (
+        np.all(np.asarray(outs.bio.tau_bio) == 0)
+        and float(reg["bio"]) == 0.0
+        and float(reg["lambda"]) == 0.0
+    ) == (not sw.lagbiopn)
+    assert np.all(np.asarray(outs.h_next) == 0) == (not sw.limn)
+    for v in jax.tree_util.tree_leaves(outs) + list(reg.values()):
+        assert np.all(np.isfinite(v))
+
+    new = _opt_step(ctrl, inputs)
+    parts = {
+        "pcrnn": lambda c: c.pcrnn.net,
+        "bsnn": lambda c: c.bsnn.net,
+        "lagbiopn": lambda c: c.prior.gate,
+        "limn": lambda c: c.limn,
+    }
+    for name, where in parts.items():
+        same = _same(where(new), where(ctrl))
+        assert same == (not getattr(sw, name)), name
+    # ψ (frozen prior) and ε_τ are never optimised.
+    assert _same(
+        (new.prior.l_net, new.prior.v_net, new.pcrnn.eps_tau),
+        (ctrl.prior.l_net, ctrl.prior.v_net, ctrl.pcrnn.eps_tau),
+    )
+
+
+def test_batch_vmap_equals_single_examples():
+    ctrl = _ctrl(perturb=0.5)
+    inputs = _inputs(jax.random.PRNGKey(17), DIMS, 1.0, (3,))
+    h = jnp.zeros((3, CFG.d_h))
+    batched = eqx.filter_jit(jax.vmap(step, in_axes=(None, 0, 0)))(ctrl, h, inputs)
+    one = eqx.filter_jit(step)(ctrl, h[1], jax.tree_util.tree_map(lambda x: x[1], inputs))
+    for a, b in zip(
+        jax.tree_util.tree_leaves(batched), jax.tree_util.tree_leaves(one), strict=True
+    ):
+        np.testing.assert_allclose(a[1], b, rtol=1e-5, atol=1e-6)
+
+
+def test_limn_memory_bounded_and_reset():
+    ctrl = _ctrl(perturb=1.0)
+    z = 1e3 * jax.random.normal(jax.random.PRNGKey(18), (200, DIMS.z_dim))
+
+    def body(h, zk):
+        h2 = ctrl.limn(h, zk)
+        return h2, h2
+
+    _, hs = jax.lax.scan(body, ctrl.initial_memory(), z)
+    bound = np.abs(np.asarray(ctrl.limn.attractor))  # convex combination of h_0 = 0 and A
+    assert np.all(np.abs(hs) <= bound + 1e-6)
+    assert np.max(np.abs(hs)) > 0.1 * bound.max()
+    assert np.all(np.asarray(ctrl.initial_memory()) == 0)
+
+
+def test_feature_shape_bounds_and_errors():
+    inp = _inputs(jax.random.PRNGKey(19), DIMS, 1e6)
+    args = (
+        inp.q,
+        inp.qdot,
+        inp.object_pose,
+        inp.gates_chi,
+        inp.scene_context,
+        inp.draft_q,
+        inp.draft_qdot,
+    )
+    z = make_feature(*args)
+    assert z.shape == (DIMS.z_dim,) and np.all(np.abs(z) <= 5.0)
+    # q and −q are one rotation: the feature sees the same quaternion.
+    flip = inp.object_pose.at[3:].multiply(-1.0)
+    z_flip = make_feature(args[0], args[1], flip, *args[3:])
+    np.testing.assert_allclose(z, z_flip, atol=1e-6)
+    with pytest.raises(ValueError, match="object_pose has shape"):
+        make_feature(args[0], args[1], jnp.zeros(6), *args[3:])
+
+
+def test_config_rejects_bad_values_naming_field():
+    with pytest.raises(ValueError, match=r"config\.alpha_min"):
+        NetConfig(alpha_min=1.2)
+    with pytest.raises(ValueError, match=r"config\.tau_min_s"):
+        NetConfig(dt_s=0.05, tau_min_s=0.01)
+    with pytest.raises(ValueError, match=r"config\.const_weights"):
+        NetConfig(const_weights=(1.0, 2.0))
+    with pytest.raises(ValueError, match="method"):
+        Switches.for_method("no-everything")
+    with pytest.raises(ValueError, match="torque_limit_nm"):
+        init(jax.random.PRNGKey(0), DIMS, CFG, torque_limit_nm=jnp.ones(3))
+
+
+def test_serialise_round_trip(tmp_path):
+    ctrl = _ctrl(Switches.for_method("no-bsnn"), perturb=0.5)
+    spec_hash = "ab12" * 16
+    path = save_controller(tmp_path / "ctrl.eqx", ctrl, spec_hash)
+    back = load_controller(path, expected_spec_hash=spec_hash)
+    assert _same(back, ctrl) and back.switches == ctrl.switches
+    with pytest.raises(ValueError, match="spec_hash"):
+        load_controller(path, expected_spec_hash="00" * 32)
+
+    ppath = save_prior(tmp_path, ctrl.prior, spec_hash, meta={"teacher": "toy"})
+    assert ppath.name == prior_filename(spec_hash) == f"lagbiopn-v1-{spec_hash[:16]}.eqx"
+    prior = load_prior(ppath, expected_spec_hash=spec_hash)
+    assert _same(prior, ctrl.prior)
+    with pytest.raises(ValueError, match="spec_hash"):
+        load_prior(ppath, expected_spec_hash="ff" * 32)
+    header = json.loads(ppath.with_suffix(".json").read_text())
+    ppath.with_suffix(".json").write_text(json.dumps({**header, "format_version": 99}))
+    with pytest.raises(ValueError, match="format_version"):
+        load_prior(ppath)
