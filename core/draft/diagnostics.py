@@ -1,0 +1,101 @@
+"""Continuity and contact diagnostics of a draft (JSON-safe numbers with units in the keys)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from core.draft.schedule import quat_angle_rad
+
+DIST_MAX_M = 0.5
+
+
+def _boundary_jumps(draft, sim) -> list[dict]:
+    dt = float(draft.t_s[1] - draft.t_s[0])
+    acc = np.diff(draft.qvel, axis=0)  # per-frame velocity change
+    hinge = sim.hinge_dof_adr
+    out = []
+    for name, tb in zip(draft.stage_names[1:], draft.stage_bounds_s[1:-1], strict=True):
+        k = int(round(tb / dt))
+        sl = slice(max(k - 1, 0), min(k + 1, len(acc)))
+        out.append({
+            "stage": name, "t_s": float(tb), "frame": k,
+            "joint_vel_jump_rad_s": float(np.abs(acc[sl][:, hinge]).max()),
+            "root_lin_vel_jump_m_s": float(np.linalg.norm(acc[sl][:, 0:3], axis=1).max()),
+            "root_ang_vel_jump_rad_s": float(np.linalg.norm(acc[sl][:, 3:6], axis=1).max()),
+        })  # fmt: skip
+    return out
+
+
+def _clearance(sim, draft) -> dict:
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    scene = [g for n, g in sim.geom_ids.items()
+             if n in ("floor", "pickup", "platform") or n.startswith("obstacle_")]  # fmt: skip
+    floor = sim.geom_ids["floor"]
+    obj_body = m.body("object").id
+    body_geoms = [g for g in range(m.ngeom) if 0 < m.geom_bodyid[g] < obj_body]
+    feet = {sim.geom_ids[n] for n in ("l_foot_geom", "r_foot_geom")}
+    obj = sim.geom_ids["object_geom"]
+    body_min, foot_floor_min, obj_min = np.inf, np.inf, np.inf
+    worst = ("", -1)
+    fromto = np.zeros(6)
+    for k, q in enumerate(draft.qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        for g in body_geoms:
+            for s in scene:
+                dist = mujoco.mj_geomDistance(m, d, g, s, DIST_MAX_M, fromto)
+                if g in feet and s == floor:
+                    foot_floor_min = min(foot_floor_min, dist)
+                elif dist < body_min:
+                    body_min, worst = dist, (f"{m.geom(g).name}/{m.geom(s).name}", k)
+        for s in scene:
+            obj_min = min(obj_min, mujoco.mj_geomDistance(m, d, obj, s, DIST_MAX_M, fromto))
+    return {
+        "min_clearance_body_scene_m": float(body_min),
+        "min_clearance_pair": worst[0],
+        "min_clearance_frame": int(worst[1]),
+        "min_foot_floor_distance_m": float(foot_floor_min),
+        "min_object_scene_distance_m": float(obj_min),
+    }
+
+
+def _box_sdf(p: np.ndarray, c: np.ndarray, half: np.ndarray) -> np.ndarray:
+    q = np.abs(p - c) - half
+    return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
+
+
+def diagnostics(sim, draft, tl) -> dict:
+    """Boundary velocity jumps, foot skate while on, clearance, palm-box gap, goal error."""
+    dt = float(draft.t_s[1] - draft.t_s[0])
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    ids = sim.keypoint_site_ids
+    pos = np.empty((len(draft.qpos), len(ids), 3))
+    for k, q in enumerate(draft.qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pos[k] = d.site_xpos[ids]
+    speed = np.linalg.norm(np.diff(pos, axis=0), axis=-1) / dt  # (H, M)
+    on = (draft.contacts[1:] > 0.5) & (draft.contacts[:-1] > 0.5)
+    skate = float(np.max(np.where(on[:, :2], speed[:, :2], 0.0)))
+    a = sim.object_qpos_adr
+    obj = draft.qpos[:, a : a + 3]
+    half = np.asarray(sim.spec.object.size_m) / 2
+    gap = np.abs(_box_sdf(pos[:, 2:4], obj[:, None, :], half))  # box stays level
+    grasped = draft.contacts[:, 2] > 0.5
+    acc = np.diff(draft.qvel[:, sim.hinge_dof_adr], axis=0)
+    out = {
+        "boundaries": _boundary_jumps(draft, sim),
+        "max_joint_vel_change_per_frame_rad_s": float(np.abs(acc).max()),
+        "max_joint_speed_rad_s": float(np.abs(draft.qvel[:, sim.hinge_dof_adr]).max()),
+        "max_foot_skate_m_s": skate,
+        "max_palm_box_gap_m": float(gap[grasped].max()) if grasped.any() else 0.0,
+        "goal_pos_err_m": float(np.linalg.norm(obj[-1] - draft.goal_pos)),
+        "goal_ang_err_deg": float(
+            np.degrees(quat_angle_rad(draft.qpos[-1, a + 3 : a + 7], draft.goal_quat))
+        ),  # fmt: skip
+    }
+    out.update(_clearance(sim, draft))
+    return out

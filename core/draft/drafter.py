@@ -1,0 +1,139 @@
+"""Module A entry point: `make_draft(sim) -> Draft` (paper §2.1, Algorithm 1)."""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+
+from core.draft.diagnostics import diagnostics
+from core.draft.facts import KP, body_facts, goal_pose, object_pose0, scene_boxes
+from core.draft.fk import fk_model
+from core.draft.keyframes import Keyframer, hinge_ranges_rad, ik_geometry, qpos_from_x
+from core.draft.plan import Infeasible, check_reach, task_plan
+from core.draft.schedule import phase_gates, relative_transforms
+from core.draft.solve_keys import solve_keyframes
+from core.draft.stages import STAGES, HorizonTooShort, plan_stages
+from core.draft.timeline import build_timeline
+from core.draft.track import correct_frame, limb_table
+from core.draft.types import Draft
+
+
+def _infeasible(sim, t, reason: str, goal, goal_quat, diag: dict) -> Draft:
+    m = sim.mj_model
+    k = len(t)
+    return Draft(
+        t_s=t, qpos=np.repeat(sim.qpos_stand[None], k, 0), qvel=np.zeros((k, m.nv)),
+        contacts=np.zeros((k, len(KP))), gates=np.zeros((k, len(KP))),
+        t_rel_pos=np.zeros((k, len(KP), 3)), t_rel_quat=np.tile([1.0, 0, 0, 0], (k, len(KP), 1)),
+        stage_names=STAGES, stage_bounds_s=np.linspace(0, t[-1], len(STAGES) + 1),
+        events={}, goal_pos=goal, goal_quat=goal_quat, feasible=False, reason=reason,
+        diagnostics=diag,
+    )  # fmt: skip
+
+
+def _qvel(m: mujoco.MjModel, qpos: np.ndarray, dt: float) -> np.ndarray:
+    """Central differences on the configuration manifold (one-sided at the ends)."""
+    k = len(qpos)
+    v = np.zeros((k, m.nv))
+    for i in range(k):
+        a, b = max(i - 1, 0), min(i + 1, k - 1)
+        mujoco.mj_differentiatePos(m, v[i], (b - a) * dt, qpos[a], qpos[b])
+    return v
+
+
+def _correct_all(sim, tl, ranges) -> tuple[np.ndarray, float]:
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    tab = limb_table(sim, ranges)
+    foot_rot = body_facts_rot(sim)
+    out = np.empty((len(tl.x_nom), m.nq))
+    worst = 0.0
+    for k, x in enumerate(tl.x_nom):
+        q = qpos_from_x(sim, x, sim.qpos_stand)
+        q[sim.object_qpos_adr : sim.object_qpos_adr + 3] = tl.box_pos[k]
+        targets = {"l_foot": (tl.feet_pos[k, 0], foot_rot[0]),
+                   "r_foot": (tl.feet_pos[k, 1], foot_rot[1])}  # fmt: skip
+        if tl.palm_active[k]:
+            targets["l_palm"] = (tl.palm_pos[k, 0], tl.palm_rot[k, 0])
+            targets["r_palm"] = (tl.palm_pos[k, 1], tl.palm_rot[k, 1])
+        out[k], err = correct_frame(m, d, tab, q, targets)
+        worst = max(worst, err)
+    return out, worst
+
+
+def body_facts_rot(sim) -> np.ndarray:
+    d = mujoco.MjData(sim.mj_model)
+    d.qpos[:] = sim.qpos_stand
+    mujoco.mj_kinematics(sim.mj_model, d)
+    return np.array([d.site(n).xmat.reshape(3, 3).copy() for n in KP[:2]])
+
+
+def make_draft(sim, *, horizon: int | None = None) -> Draft:
+    """Draft D̂ = {q̂, ξ̂, c} on [0, T] with T̂_rel and diagnostics (see docs/INTERFACES.md).
+
+    Args:
+      sim: core.model.SimModel of the variant.
+      horizon: frames H (default spec.execution.horizon); T = H·dt.
+    Returns:
+      Draft; `feasible=False` with a planner-readable `reason` when the task cannot be drafted."""
+    t_start = time.perf_counter()
+    spec = sim.spec
+    dt = spec.execution.dt_s
+    h = spec.execution.horizon if horizon is None else horizon
+    t = np.arange(h + 1) * dt
+    goal, goal_quat = goal_pose(sim)
+    facts = body_facts(sim)
+    box0, box_quat = object_pose0(sim)
+    diag: dict = {"settings": {"dt_s": dt, "horizon": h, "technique": spec.task.technique}}
+    try:
+        half = np.asarray(spec.object.size_m) / 2
+        check_reach(sim, facts, goal, half)
+        tp = task_plan(sim, facts, box0, box_quat, goal)
+        sp = plan_stages(float(tp.pick_feet[0, 0] - facts.foot_pos[0, 0]),
+                         float(np.hypot(*tp.carry_delta[:2])), spec.task.transport_speed_m_s,
+                         h * dt)  # fmt: skip
+        kf = Keyframer(sim, facts, scene_boxes(sim), ik_geometry(sim, facts),
+                       spec.task.technique, *fk_model(sim.mj_model))  # fmt: skip
+        t_ik = time.perf_counter()
+        keys, info = solve_keyframes(kf, tp)
+        diag["ik_s"] = time.perf_counter() - t_ik
+    except (Infeasible, HorizonTooShort) as exc:
+        diag["draft_s"] = time.perf_counter() - t_start
+        return _infeasible(sim, t, str(exc), goal, goal_quat, diag)
+    tl = build_timeline(t, sp, keys, info["grasp"], tp, sim, facts)
+    qpos, track_err = _correct_all(sim, tl, hinge_ranges_rad(sim))
+    qvel = _qvel(sim.mj_model, qpos, dt)
+    contacts = np.concatenate([tl.feet_on, np.repeat(tl.palms_on[:, None], 2, 1)], 1)
+    site_pos, site_mat = _keypoint_frames(sim, qpos)
+    a = sim.object_qpos_adr
+    rel_pos, rel_quat = relative_transforms(site_pos, site_mat, qpos[:, a : a + 3],
+                                            qpos[:, a + 3 : a + 7])  # fmt: skip
+    events = {k: int(round(v / dt)) for k, v in tl.events_s.items()}
+    draft = Draft(
+        t_s=t, qpos=qpos, qvel=qvel, contacts=contacts, gates=phase_gates(t, contacts),
+        t_rel_pos=rel_pos, t_rel_quat=rel_quat, stage_names=sp.names, stage_bounds_s=sp.bounds_s,
+        events=events, goal_pos=goal, goal_quat=goal_quat, feasible=True, reason="",
+        diagnostics={},
+    )  # fmt: skip
+    diag.update(info["keyframes"] and {"keyframes": info["keyframes"]})
+    diag["gait"] = tl.gait
+    diag["limb_track_err_max_m"] = track_err
+    diag.update(diagnostics(sim, draft, tl))
+    diag["draft_s"] = time.perf_counter() - t_start
+    return draft.with_diagnostics(diag)
+
+
+def _keypoint_frames(sim, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    ids = sim.keypoint_site_ids
+    pos = np.empty((len(qpos), len(ids), 3))
+    mat = np.empty((len(qpos), len(ids), 3, 3))
+    for k, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pos[k] = d.site_xpos[ids]
+        mat[k] = d.site_xmat[ids].reshape(-1, 3, 3)
+    return pos, mat

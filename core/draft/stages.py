@@ -1,0 +1,66 @@
+"""Stage decomposition of a lift-carry-place intent: stage names and times fitting T = H·dt."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.draft.footsteps import walk_duration_s
+
+STAGES = ("approach", "reach", "grasp_lift", "carry", "place", "release", "retreat")
+WALK_STAGES = ("approach", "carry")
+# nominal durations of the manipulation stages (s), scaled together to fill the horizon
+MANIP_NOMINAL_S = {"reach": 1.0, "grasp_lift": 1.6, "place": 1.6, "release": 0.5, "retreat": 1.0}
+MANIP_SCALE_RANGE = (0.6, 1.6)
+MIN_WALK_S = 0.4  # a walk stage shorter than this (no steps needed) is a pause
+
+
+@dataclass(frozen=True)
+class StagePlan:
+    """Stage names and boundaries 0 = t0 < ... < tN = T (s)."""
+
+    names: tuple[str, ...]
+    bounds_s: np.ndarray
+    manip_scale: float
+
+    def span(self, name: str) -> tuple[float, float]:
+        i = self.names.index(name)
+        return float(self.bounds_s[i]), float(self.bounds_s[i + 1])
+
+
+class HorizonTooShort(ValueError):
+    """The task does not fit the horizon at the requested transport speed."""
+
+
+def plan_stages(
+    approach_dist_m: float, carry_dist_m: float, speed_m_s: float, horizon_s: float
+) -> StagePlan:
+    """Durations from distances and speed: walks take distance/speed plus a speed ramp; the
+    manipulation stages share the rest of the horizon (their nominal times scaled by one factor
+    within MANIP_SCALE_RANGE); time left over after the largest scale is a hold in `retreat`.
+
+    Raises HorizonTooShort with a planner-readable reason."""
+    walk = {
+        "approach": max(walk_duration_s(approach_dist_m, speed_m_s), MIN_WALK_S),
+        "carry": max(walk_duration_s(carry_dist_m, speed_m_s), MIN_WALK_S),
+    }
+    manip_total = sum(MANIP_NOMINAL_S.values())
+    free_s = horizon_s - sum(walk.values())
+    scale = free_s / manip_total
+    lo, hi = MANIP_SCALE_RANGE
+    if scale < lo:
+        need = sum(walk.values()) + lo * manip_total
+        raise HorizonTooShort(
+            f"horizon {horizon_s:.2f} s is too short for this task: walking {carry_dist_m:.2f} m "
+            f"at {speed_m_s:.2f} m/s plus grasp, lift and placement needs at least {need:.1f} s "
+            f"(raise execution.horizon or task.transport_speed_m_s)"
+        )
+    scale = min(scale, hi)
+    durations = []
+    for name in STAGES:
+        durations.append(walk[name] if name in walk else MANIP_NOMINAL_S[name] * scale)
+    durations[-1] += horizon_s - sum(durations)  # hold at the end
+    bounds = np.concatenate([[0.0], np.cumsum(durations)])
+    bounds[-1] = horizon_s
+    return StagePlan(STAGES, bounds, scale)
