@@ -16,7 +16,7 @@ def _boundary_jumps(draft, sim) -> list[dict]:
     hinge = sim.hinge_dof_adr
     out = []
     for name, tb in zip(draft.stage_names[1:], draft.stage_bounds_s[1:-1], strict=True):
-        k = int(round(tb / dt))
+        k = round(tb / dt)
         sl = slice(max(k - 1, 0), min(k + 1, len(acc)))
         out.append({
             "stage": name, "t_s": float(tb), "frame": k,
@@ -95,7 +95,7 @@ def diagnostics(sim, draft, tl) -> dict:
         "goal_pos_err_m": float(np.linalg.norm(obj[-1] - draft.goal_pos)),
         "goal_ang_err_deg": float(
             np.degrees(quat_angle_rad(draft.qpos[-1, a + 3 : a + 7], draft.goal_quat))
-        ),  # fmt: skip
+        ),
     }
     out.update(_clearance(sim, draft))
     return out

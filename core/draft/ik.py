@@ -4,8 +4,9 @@ The decision vector is x = [root position (3), root rotation vector (3), 29 hing
 adds keypoint-site position/orientation targets, centre of mass over the support polygon (with
 the held load), a posture prior, trunk/pelvis orientation priors and a signed-distance clearance
 penalty between the humanoid's geoms and the scene boxes/floor; joint limits are kept by
-projection after every step. (Adam via optax was tried first: 400 steps left the palms 11-23 cm
-off their targets; LM converges to millimetres in a few tens of iterations.) Everything variant-specific (model, targets, obstacles) is an
+projection after every step. (Adam via optax was tried first: 400 steps left the palms 11-23
+cm off their targets; LM converges to millimetres in a few tens of iterations.)
+Everything variant-specific (model, targets, obstacles) is an
 array argument, so the graph compiles once per process for every variant of the same shape."""
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from core.draft.fk import FkParams, FkTree
 from core.draft.ik import MAX_OBSTACLES, N_X, IkGeometry, IkProblem, geom_points, solve_ik
 
 IK_ITERS = 40
-FOOT_POS_W, FOOT_ROT_W = 3000.0, 300.0
+FOOT_POS_W, FOOT_ROT_W = 30000.0, 1000.0
 PALM_POS_W, PALM_ROT_W = 3000.0, 100.0
 CLEAR_MARGIN_M, CLEAR_W = 0.015, 3000.0
 
@@ -94,7 +94,6 @@ class Keyframer:
 
     def base(self, obj_pos: np.ndarray, obj_half: np.ndarray, prior: dict) -> dict:
         """Problem arrays with feet, palms and COM terms off; obstacles = scene + object."""
-        m = self.sim.mj_model
         n_g = len(self.facts.humanoid_geoms)
         names = self._geom_names()
         k = MAX_OBSTACLES

@@ -75,7 +75,7 @@ def _box_path(t, sp: StagePlan, tp: TaskPlan, carry_walk) -> tuple[np.ndarray, d
     t_grasp = g0 + GRASP_CLOSE_SHARE * (g1 - g0)
     t_clear = g0 + LIFT_CLEAR_SHARE * (g1 - g0)
     t_place = p0 + PLACE_SETTLE_SHARE * (p1 - p0)
-    lift = np.array([tp.box0, tp.box0 + [0, 0, 0.05], tp.carry_box])
+    lift = np.array([tp.box0, [*tp.box0, 0, 0, 0.05], tp.carry_box])
     box = via_spline(t, np.array([t_grasp, t_clear, g1]), lift)
     carry = tp.carry_box + carry_walk.pelvis_offset
     sel = (t > c0) & (t <= c1)
@@ -102,7 +102,7 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, sim, facts) -> T
     segs = _segments(t, sp, keys, tp, walks)
     w = blend_weights(t, sp.bounds_s, np.full(len(sp.names) - 1, BLEND_WINDOW_S))
     x_nom = np.einsum("kn,nkd->kd", w, np.array(segs))
-    a0, a1 = sp.span("approach")
+    _a0, a1 = sp.span("approach")
     feet = np.where((t <= a1)[:, None, None], walks["approach"].feet_pos, walks["carry"].feet_pos)
     on = np.where((t <= a1)[:, None], walks["approach"].feet_on, walks["carry"].feet_on)
     box, ev = _box_path(t, sp, tp, walks["carry"])

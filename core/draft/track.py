@@ -9,8 +9,10 @@ import mujoco
 import numpy as np
 
 LIMB_DOFS = {
-    "l_foot": ("l_hip_flex", "l_hip_abd", "l_hip_rot", "l_knee_flex", "l_ankle_flex", "l_ankle_inv"),
-    "r_foot": ("r_hip_flex", "r_hip_abd", "r_hip_rot", "r_knee_flex", "r_ankle_flex", "r_ankle_inv"),
+    "l_foot": ("l_hip_flex", "l_hip_abd", "l_hip_rot", "l_knee_flex", "l_ankle_flex",
+               "l_ankle_inv"),
+    "r_foot": ("r_hip_flex", "r_hip_abd", "r_hip_rot", "r_knee_flex", "r_ankle_flex",
+               "r_ankle_inv"),
     "l_palm": ("l_shoulder_flex", "l_shoulder_abd", "l_shoulder_rot", "l_elbow_flex",
                "l_wrist_flex", "l_wrist_dev"),
     "r_palm": ("r_shoulder_flex", "r_shoulder_abd", "r_shoulder_rot", "r_elbow_flex",
