@@ -95,3 +95,101 @@ def test_bad_geometry_is_a_build_error(small_spec_data):
     with pytest.raises(BuildError) as exc:
         build(parse_spec(data))
     assert exc.value.problems[0].startswith("object.size_m: the 0.30 x 0.70 m box does not fit")
+
+
+# --- physics: MuJoCo C vs MJX, standing, falling (one jitted mjx.step per session) ---
+
+N_AGREE_STEPS = 30
+QPOS_TOL = 1e-5  # float32 MJX vs float64 C over 30 steps (measured ~1e-7)
+QVEL_TOL = 1e-3
+DIST_TOL = 1e-5  # contact distances (m)
+
+
+@pytest.fixture(scope="module")
+def mjx_step():
+    import jax
+    from mujoco import mjx
+
+    return jax.jit(mjx.step)
+
+
+def _stand_data(sim):
+    d = mujoco.MjData(sim.mj_model)
+    d.qpos[:] = sim.qpos_stand
+    mujoco.mj_forward(sim.mj_model, d)
+    return d
+
+
+def _mjx_contacts(sim, dx) -> dict:
+    """{(geom1, geom2, slot k): dist} of the active MJX contacts."""
+    c = dx._impl.contact
+    out, seen = {}, {}
+    for g, dist in zip(np.asarray(c.geom), np.asarray(c.dist), strict=True):
+        if dist < 0:
+            key = (int(g[0]), int(g[1]))
+            seen[key] = seen.get(key, 0) + 1
+            out[(*key, seen[key])] = float(dist)
+    return out
+
+
+def test_mujoco_c_and_mjx_agree(sim_small, mjx_step):
+    from mujoco import mjx
+
+    m = sim_small.mj_model
+    d = _stand_data(sim_small)
+    # a small torque on the lumbar and knee joints so the body moves, not just sits
+    ctrl = np.zeros(m.nu)
+    ctrl[[0, 20, 26]] = (15.0, 5.0, 5.0)
+    d.ctrl[:] = ctrl
+    dx = mjx.put_data(m, d)
+    err_q = err_v = 0.0
+    for _ in range(N_AGREE_STEPS):
+        dx = mjx_step(sim_small.mjx_model, dx)
+        mujoco.mj_step(m, d)
+        err_q = max(err_q, float(np.abs(np.asarray(dx.qpos) - d.qpos).max()))
+        err_v = max(err_v, float(np.abs(np.asarray(dx.qvel) - d.qvel).max()))
+    assert err_q < QPOS_TOL and err_v < QVEL_TOL, (err_q, err_v)
+    c_dist, seen = {}, {}
+    for c in d.contact[: d.ncon]:
+        key = (c.geom1, c.geom2)
+        seen[key] = seen.get(key, 0) + 1
+        c_dist[(*key, seen[key])] = c.dist
+    j_dist = _mjx_contacts(sim_small, dx)
+    assert set(j_dist) == set(c_dist)
+    for k, v in c_dist.items():
+        assert j_dist[k] == pytest.approx(v, abs=DIST_TOL)
+
+
+def test_standing_one_second_zero_torque_no_nan(sim_small, mjx_step):
+    from mujoco import mjx
+
+    m = sim_small.mj_model
+    dx = mjx.put_data(m, _stand_data(sim_small))
+    steps = round(1.0 / m.opt.timestep)  # 60 steps of 1/60 s
+    for _ in range(steps):
+        dx = mjx_step(sim_small.mjx_model, dx)
+    q = np.asarray(dx.qpos)
+    assert np.isfinite(q).all() and np.isfinite(np.asarray(dx.qvel)).all()
+    # the box stays on the pick-up surface (0.40 m top + 0.15 m half height)
+    assert q[sim_small.object_qpos_adr + 2] == pytest.approx(0.55, abs=0.005)
+    # joint damping slows the collapse: the pelvis is still above 0.5 m after 1 s
+    assert q[2] > 0.5
+
+
+def test_falling_body_does_not_sink_through_floor(sim_small, mjx_step):
+    from mujoco import mjx
+
+    m = sim_small.mj_model
+    d = _stand_data(sim_small)
+    # lying face-down 0.3 m above the floor: pitched 90 deg forward about y
+    d.qpos[0:3] = (0.0, 0.0, 0.3)
+    d.qpos[3:7] = (np.sqrt(0.5), 0.0, np.sqrt(0.5), 0.0)
+    dx = mjx.put_data(m, d)
+    for _ in range(90):  # 1.5 s
+        dx = mjx_step(sim_small.mjx_model, dx)
+    assert np.isfinite(np.asarray(dx.qpos)).all()
+    geom_z = np.asarray(dx.geom_xpos)[:, 2]
+    for g in ("pelvis_geom", "torso_geom", "l_shank_geom", "r_shank_geom"):
+        gid = sim_small.geom_ids[g]
+        # resting on the floor: centre about one radius up, never below -2 cm
+        assert geom_z[gid] > m.geom_size[gid][0] - 0.02, g
