@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import io
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
 import numpy as np
+
+from planner_ui.data import VariantData
 
 log = logging.getLogger("exechoi.planner_ui")
 
@@ -21,32 +22,6 @@ SIGNALS: dict[str, tuple[str, str, float, float]] = {
 }
 KEYPOINT_ON_OBJECT = np.array([False, False, True, True])  # core.model KEYPOINTS order
 CONTACT_GAP_M = 0.005  # a keypoint body counts as in contact within 5 mm (as core.metrics)
-
-
-@dataclass(frozen=True)
-class VariantData:
-    """What the service hands the UI for one finished job (read through its public read API)."""
-
-    job_id: str
-    spec: dict[str, Any]
-    method: str
-    kind: str
-    spec_name: str
-    metrics: dict[str, Any]  # phys/... and ergo/... merged
-    settings: dict[str, Any] = field(default_factory=dict)
-    summary: dict[str, Any] = field(default_factory=dict)
-    arrays: dict[str, np.ndarray] = field(default_factory=dict)
-    envelope: dict[str, Any] | None = None
-
-    @property
-    def short_id(self) -> str:
-        return self.job_id.replace("-", "")[:8]
-
-
-def load_npz(data: bytes) -> dict[str, np.ndarray]:
-    """The arrays of a rollout.npz blob."""
-    with np.load(io.BytesIO(data), allow_pickle=False) as z:
-        return {k: np.asarray(z[k]) for k in z.files}
 
 
 @dataclass(frozen=True)
