@@ -108,18 +108,7 @@ def init(
 ) -> Controller:
     """Fresh nets. ε_τ = eps_tau_frac · torque_limit_nm [N·m] when limits are given, else
     eps_tau_frac (Δτ then is in units of each actuator's limit; the caller multiplies)."""
-    k_l, k_p, k_b, k_g = jax.random.split(key, 4)
     c, zt = config, dims.z_dim + config.d_h
-    limn = LiMN.init(
-        k_l,
-        dims.z_dim,
-        c.d_h,
-        c.width,
-        c.depth,
-        dt_s=c.dt_s,
-        tau_min_s=c.tau_min_s,
-        tau_init_s=c.tau_init_s,
-    )
     if torque_limit_nm is None:
         eps = np.full((dims.n_act,), c.eps_tau_frac, np.float32)
     else:
@@ -130,6 +119,17 @@ def init(
                 " with every entry > 0 N·m"
             )
         eps = c.eps_tau_frac * lim
+    k_l, k_p, k_b, k_g = jax.random.split(key, 4)
+    limn = LiMN.init(
+        k_l,
+        dims.z_dim,
+        c.d_h,
+        c.width,
+        c.depth,
+        dt_s=c.dt_s,
+        tau_min_s=c.tau_min_s,
+        tau_init_s=c.tau_init_s,
+    )
     pcrnn = PCRNN.init(
         k_p,
         zt,
@@ -299,5 +299,5 @@ def load_controller(path: str | Path, *, expected_spec_hash: str | None = None) 
     cfg["switches"] = Switches(**cfg["switches"])
     cfg["const_weights"] = tuple(cfg["const_weights"])
     dims = NetDims(**header["dims"])
-    like = init(jax.random.PRNGKey(0), dims, NetConfig(**cfg))
+    like = eqx.filter_eval_shape(init, jax.random.PRNGKey(0), dims, NetConfig(**cfg))
     return eqx.tree_deserialise_leaves(path, like)

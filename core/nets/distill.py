@@ -208,7 +208,8 @@ def load_prior(path: str | Path, *, expected_spec_hash: str | None = None) -> La
             f" expected {expected_spec_hash[:16]}…"
         )
     h = header["hyper"]
-    like = LagBioPN.init(
+    like = eqx.filter_eval_shape(
+        LagBioPN.init,
         jax.random.PRNGKey(0),
         h["n"],
         h["n_ctx"],

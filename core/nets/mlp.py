@@ -8,7 +8,6 @@ from typing import Literal
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import Array
 
 
@@ -30,8 +29,6 @@ def mlp(
     if zero_last:
         net = eqx.tree_at(lambda m: m.layers[-1].weight, net, jnp.zeros_like(last.weight))
     if final_bias is not None:
-        bias = jnp.broadcast_to(
-            jnp.asarray(np.asarray(final_bias, last.bias.dtype)), last.bias.shape
-        )
+        bias = jnp.broadcast_to(jnp.asarray(final_bias, last.bias.dtype), last.bias.shape)
         net = eqx.tree_at(lambda m: m.layers[-1].bias, net, bias)
     return net

@@ -7,7 +7,6 @@ import math
 import equinox as eqx
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import Array
 
 from core.nets.mlp import mlp
@@ -45,7 +44,7 @@ class PCRNN(eqx.Module):
         b_alpha = math.log(u / (1.0 - u))
         bias = jnp.concatenate([jnp.zeros(n_act), jnp.full((n_act,), b_alpha, jnp.float32)])
         net = mlp(zt_dim, 2 * n_act, width, depth, key=key, zero_last=True, final_bias=bias)
-        eps = jnp.broadcast_to(jnp.asarray(np.asarray(eps_tau, np.float32)), (n_act,))
+        eps = jnp.broadcast_to(jnp.asarray(eps_tau, jnp.float32), (n_act,))
         return cls(net, eps, alpha_min, alpha_max, n_act)
 
     def __call__(self, z_tilde: Array) -> tuple[Array, Array]:

@@ -41,12 +41,17 @@ from core.nets.lagbiopn import christoffel_cqd
 
 DIMS = NetDims(n_q=5, n_act=5, n_gates=4, n_ctx=2, n_prior=3, n_prior_ctx=1)
 CONST_W = (4.0, 2.0, 1.0, 1.0, 1.0, 1.0)
-CFG = NetConfig(width=16, depth=2, d_h=8, w_tot=3.0, const_weights=CONST_W)
+CFG = NetConfig(width=16, depth=1, d_h=8, w_tot=3.0, const_weights=CONST_W)
 LIMITS_NM = jnp.array([10.0, 20.0, 50.0, 100.0, 200.0])
 H = 6
 
 
-def _inputs(key, dims: NetDims, scale: float = 1.0, lead: tuple[int, ...] = ()) -> StepInputs:
+def _normal(rng, shape, scale: float = 1.0, dtype=np.float32):
+    """Host-side N(0, scale²) samples (numpy: no per-shape XLA compiles in the tests)."""
+    return jnp.asarray((scale * rng.standard_normal(shape)).astype(dtype))
+
+
+def _inputs(seed: int, dims: NetDims, scale: float = 1.0, lead: tuple[int, ...] = ()) -> StepInputs:
     """Random StepInputs (entries ~ N(0, scale²)), optionally with leading axes."""
     shapes = dict(
         q=dims.n_q,
@@ -61,23 +66,19 @@ def _inputs(key, dims: NetDims, scale: float = 1.0, lead: tuple[int, ...] = ()) 
         bio_qddot=dims.n_prior,
         bio_ctx=dims.n_prior_ctx,
     )
-    keys = jax.random.split(key, len(shapes))
-    return StepInputs(
-        **{
-            name: scale * jax.random.normal(k, (*lead, n))
-            for k, (name, n) in zip(keys, shapes.items(), strict=True)
-        }
-    )
+    rng = np.random.default_rng(seed)
+    return StepInputs(**{name: _normal(rng, (*lead, n), scale) for name, n in shapes.items()})
 
 
-@eqx.filter_jit
-def _perturb(tree, key, scale):
+def _perturb(tree, seed: int, scale: float):
     """Add N(0, scale²) noise to every float leaf, so zero-initialised heads do something."""
+    rng = np.random.default_rng(seed)
     leaves, treedef = jax.tree_util.tree_flatten(tree)
-    keys = jax.random.split(key, len(leaves))
     new = [
-        x + scale * jax.random.normal(k, x.shape, x.dtype) if eqx.is_inexact_array(x) else x
-        for x, k in zip(leaves, keys, strict=True)
+        jnp.asarray(np.asarray(x) + _normal(rng, x.shape, scale, x.dtype))
+        if eqx.is_inexact_array(x)
+        else x
+        for x in leaves
     ]
     return jax.tree_util.tree_unflatten(treedef, new)
 
@@ -96,7 +97,10 @@ def _same(a, b) -> bool:
 @functools.cache
 def _base_ctrl():
     """One initialised bundle per session (init is eager and slow on the shared CPU)."""
-    return init(jax.random.PRNGKey(0), DIMS, CFG, torque_limit_nm=LIMITS_NM)
+    limits = np.asarray(LIMITS_NM)
+    return eqx.filter_jit(lambda key: init(key, DIMS, CFG, torque_limit_nm=limits))(
+        jax.random.PRNGKey(0)
+    )
 
 
 @functools.cache
@@ -106,7 +110,7 @@ def _ctrl(switches: Switches = Switches(), perturb: float = 0.0):
     c = _base_ctrl().with_switches(switches)
     if perturb:
         eps = c.pcrnn.eps_tau
-        c = _perturb(c, jax.random.PRNGKey(7), jnp.float32(perturb))
+        c = _perturb(c, 7, perturb)
         c = eqx.tree_at(lambda m: m.pcrnn.eps_tau, c, eps)
     return c
 
@@ -124,7 +128,7 @@ def _rollout(ctrl, inputs):
 
 
 def test_init_outputs_are_the_neutral_ones():
-    outs = _rollout(_ctrl(), _inputs(jax.random.PRNGKey(1), DIMS, 3.0, (H,)))
+    outs = _rollout(_ctrl(), _inputs(1, DIMS, 3.0, (H,)))
     assert np.all(np.asarray(outs.delta_tau) == 0.0)
     np.testing.assert_allclose(outs.alpha_d, 1.0, atol=1e-6)
     # BSNN starts at the constant schedule: π = (4, 2, 1, 1, 1, 1)/10, w = 3·π.
@@ -143,7 +147,7 @@ def test_init_leaves_are_not_weakly_typed():
 
 def test_pcrnn_bounds_for_large_inputs():
     ctrl = _ctrl(perturb=3.0)
-    zt = 1e4 * jax.random.normal(jax.random.PRNGKey(2), (512, ctrl.zt_dim))
+    zt = _normal(np.random.default_rng(2), (512, ctrl.zt_dim), 1e4)
     dtau, alpha = _vcall(ctrl.pcrnn, zt)
     eps = 0.1 * np.asarray(LIMITS_NM)  # ε_τ = eps_tau_frac · limit = 1, 2, 5, 10, 20 N·m
     assert np.all(np.abs(dtau) <= eps) and np.all(np.isfinite(dtau))
@@ -154,7 +158,7 @@ def test_pcrnn_bounds_for_large_inputs():
 
 def test_bsnn_weights_nonnegative_and_on_budget():
     ctrl = _ctrl(perturb=3.0)
-    zt = 1e3 * jax.random.normal(jax.random.PRNGKey(3), (512, ctrl.zt_dim))
+    zt = _normal(np.random.default_rng(3), (512, ctrl.zt_dim), 1e3)
     pi, w = _vcall(ctrl.bsnn, zt)
     assert np.all(w >= 0) and np.all(pi >= 0)
     np.testing.assert_allclose(np.sum(w, axis=1), CFG.w_tot, rtol=1e-5)
@@ -188,9 +192,10 @@ def test_mass_matrix_positive_definite_humanoid_size():
             potential_scale_j=1.0,
             lambda_max=1.0,
         )
-        prior = _perturb(prior, jax.random.PRNGKey(5), 1.0)
-        q = 3.0 * jax.random.normal(jax.random.PRNGKey(6), (64, 29), jnp.float64)
-        ctx = jax.random.normal(jax.random.PRNGKey(8), (64, 2), jnp.float64)
+        prior = _perturb(prior, 5, 1.0)
+        rng = np.random.default_rng(6)
+        q = _normal(rng, (64, 29), 3.0, np.float64)
+        ctx = _normal(rng, (64, 2), 1.0, np.float64)
         m = _vcall(prior.mass_matrix, q, ctx)
         np.testing.assert_allclose(m, np.swapaxes(m, 1, 2), atol=1e-12)
         eig = np.linalg.eigvalsh(np.asarray(m))
@@ -241,10 +246,10 @@ def _arm_tau(q, qd, qdd):
     return _arm_m(q) @ qdd + cqd + g
 
 
-def _arm_states(key, n: int):
-    k1, k2, k3 = jax.random.split(key, 3)
-    q = jax.random.uniform(k1, (n, 2), minval=-np.pi, maxval=np.pi)
-    return q, jax.random.normal(k2, (n, 2)), 2.0 * jax.random.normal(k3, (n, 2))
+def _arm_states(seed: int, n: int, dtype=np.float32):
+    rng = np.random.default_rng(seed)
+    q = jnp.asarray(rng.uniform(-np.pi, np.pi, (n, 2)).astype(dtype))
+    return q, _normal(rng, (n, 2), 1.0, dtype), _normal(rng, (n, 2), 2.0, dtype)
 
 
 def test_tau_bio_equals_two_link_inverse_dynamics():
@@ -252,7 +257,7 @@ def test_tau_bio_equals_two_link_inverse_dynamics():
         eps = 1e-3
         chol = lambda q: jnp.linalg.cholesky(_arm_m(q) - eps * jnp.eye(2))  # noqa: E731
         prior = AnalyticPrior(chol, _arm_v, eps_m=eps)
-        q, qd, qdd = (x.astype(jnp.float64) for x in _arm_states(jax.random.PRNGKey(9), 32))
+        q, qd, qdd = _arm_states(9, 32, np.float64)
         tau = _vcall(prior.tau_bio, q, qd, qdd)
         want = _vcall(_arm_tau, q, qd, qdd)
         assert float(jnp.max(jnp.abs(want))) > 5.0  # non-trivial torques
@@ -273,8 +278,8 @@ def test_christoffel_shortcut_matches_triple_sum():
             potential_scale_j=1.0,
             lambda_max=1.0,
         )
-        q = jax.random.normal(jax.random.PRNGKey(11), (4,), jnp.float64)
-        qd = jax.random.normal(jax.random.PRNGKey(12), (4,), jnp.float64)
+        rng = np.random.default_rng(11)
+        q, qd = _normal(rng, (4,), 1.0, np.float64), _normal(rng, (4,), 1.0, np.float64)
         both = eqx.filter_jit(
             lambda p, q, qd: (
                 p.terms(q, qd, jnp.zeros(4))[1],
@@ -287,7 +292,7 @@ def test_christoffel_shortcut_matches_triple_sum():
 
 
 def test_distillation_lowers_dist_loss_on_toy_teacher():
-    q, qd, qdd = _arm_states(jax.random.PRNGKey(13), 512)
+    q, qd, qdd = _arm_states(13, 512)
     tau = _vcall(_arm_tau, q, qd, qdd)  # teacher: the true arm's inverse dynamics
     prior = LagBioPN.init(
         jax.random.PRNGKey(14),
@@ -310,15 +315,16 @@ def test_distillation_lowers_dist_loss_on_toy_teacher():
 
 
 @eqx.filter_jit
-def _opt_step(ctrl, inputs):
-    """One masked AdamW step (with weight decay, so untouched leaves would still move)."""
+def _rollout_and_opt_step(ctrl, inputs):
+    """The H-step rollout, its regularisers, and one masked AdamW step on a loss using every
+    output (weight decay on, so a leaf left in the optimiser would move even at zero grad)."""
     params, static = eqx.partition(ctrl, trainable_filter(ctrl))
 
     def loss(p):
         c = eqx.combine(p, static)
         outs = _rollout(c, inputs)
         reg = regularisers(c, outs, outs.delta_tau[:, :3] + 1.0, inputs.bio_qdot)
-        return (
+        total = (
             jnp.sum(outs.delta_tau**2)
             + jnp.sum(outs.alpha_d)
             + jnp.sum(outs.weights[:, 0])
@@ -327,20 +333,20 @@ def _opt_step(ctrl, inputs):
             + reg["bio"]
             + reg["lambda"]
         )
+        return total, (outs, reg)
 
-    grads = eqx.filter_grad(loss)(params)
+    grads, (outs, reg) = eqx.filter_grad(loss, has_aux=True)(params)
     opt = optax.adamw(1e-2, weight_decay=0.1)
     updates, _ = opt.update(grads, opt.init(params), params)
-    return eqx.combine(eqx.apply_updates(params, updates), static)
+    return outs, reg, eqx.combine(eqx.apply_updates(params, updates), static)
 
 
 @pytest.mark.parametrize("method", METHODS)
 def test_switch_disables_part_and_its_parameters(method):
     sw = Switches.for_method(method)
     ctrl = _ctrl(sw, perturb=1.0)
-    inputs = _inputs(jax.random.PRNGKey(16), DIMS, 2.0, (H,))
-    outs = _rollout(ctrl, inputs)
-    reg = regularisers(ctrl, outs, jnp.ones((H, 3)), inputs.bio_qdot)
+    inputs = _inputs(16, DIMS, 2.0, (H,))
+    outs, reg, new = _rollout_and_opt_step(ctrl, inputs)
     _, w_c = constant_schedule(CONST_W, CFG.w_tot)
     # Each part: off -> neutral outputs exactly; on -> the outputs really move.
     assert (np.all(np.asarray(outs.delta_tau) == 0) and np.all(np.asarray(outs.alpha_d) == 1)) == (
@@ -357,7 +363,6 @@ def test_switch_disables_part_and_its_parameters(method):
     for v in jax.tree_util.tree_leaves(outs) + list(reg.values()):
         assert np.all(np.isfinite(v))
 
-    new = _opt_step(ctrl, inputs)
     parts = {
         "pcrnn": lambda c: c.pcrnn.net,
         "bsnn": lambda c: c.bsnn.net,
@@ -376,7 +381,7 @@ def test_switch_disables_part_and_its_parameters(method):
 
 def test_batch_vmap_equals_single_examples():
     ctrl = _ctrl(perturb=0.5)
-    inputs = _inputs(jax.random.PRNGKey(17), DIMS, 1.0, (3,))
+    inputs = _inputs(17, DIMS, 1.0, (3,))
     h = jnp.zeros((3, CFG.d_h))
     batched = eqx.filter_jit(jax.vmap(step, in_axes=(None, 0, 0)))(ctrl, h, inputs)
     one = eqx.filter_jit(step)(ctrl, h[1], jax.tree_util.tree_map(lambda x: x[1], inputs))
@@ -388,7 +393,7 @@ def test_batch_vmap_equals_single_examples():
 
 def test_limn_memory_bounded_and_reset():
     ctrl = _ctrl(perturb=1.0)
-    z = 1e3 * jax.random.normal(jax.random.PRNGKey(18), (200, DIMS.z_dim))
+    z = _normal(np.random.default_rng(18), (200, DIMS.z_dim), 1e3)
 
     def body(h, zk):
         h2 = ctrl.limn(h, zk)
@@ -402,7 +407,7 @@ def test_limn_memory_bounded_and_reset():
 
 
 def test_feature_shape_bounds_and_errors():
-    inp = _inputs(jax.random.PRNGKey(19), DIMS, 1e6)
+    inp = _inputs(19, DIMS, 1e6)
     args = (
         inp.q,
         inp.qdot,
