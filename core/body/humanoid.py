@@ -156,6 +156,7 @@ def add_humanoid(spec: mujoco.MjSpec, stature_m: float, mass_kg: float, sex: str
         size=[r_head, 0, 0],
         pos=(0, 0, hd.length_m - r_head),
     )
+    _capsule(head, "neck_geom", (0, 0, -0.02 * s), (0, 0, hd.length_m - 2 * r_head), 0.045 * s)
     head.add_site(name="vertex", pos=(0, 0, hd.length_m))
     shoulder_z = torso_len - 0.05 * s
     for side, sign in (("l", 1.0), ("r", -1.0)):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import mujoco
 import numpy as np
 import pytest
@@ -193,3 +195,55 @@ def test_falling_body_does_not_sink_through_floor(sim_small, mjx_step):
         gid = sim_small.geom_ids[g]
         # resting on the floor: centre about one radius up, never below -2 cm
         assert geom_z[gid] > m.geom_size[gid][0] - 0.02, g
+
+
+# --- `exechoi inspect` ---
+
+
+def _inspect_app():
+    import typer
+
+    from core.cli import inspect as inspect_cli
+
+    app = typer.Typer()
+    app.callback()(lambda: None)  # keep `inspect` a subcommand
+    inspect_cli.register(app)
+    return app
+
+
+def test_inspect_json(nominal_path):
+    from typer.testing import CliRunner
+
+    res = CliRunner().invoke(_inspect_app(), ["inspect", str(nominal_path), "--json"])
+    assert res.exit_code == 0, res.output
+    facts = json.loads(res.stdout)
+    assert (facts["nq"], facts["nv"], facts["nu"]) == (43, 41, 35)
+    assert facts["body_mass_kg"] == pytest.approx(86.36)  # 3DSSPP male p50
+    assert sum(facts["segment_mass_kg"].values()) == pytest.approx(86.36, rel=1e-3)
+    assert facts["keypoints"] == ["l_foot", "r_foot", "l_palm", "r_palm"]
+    assert len(facts["contact_pairs"]) == 19
+    assert facts["torque_limit_nm"]["lumbar_flex"] == pytest.approx(200 * 86.36 / 75, abs=0.01)
+
+
+def test_inspect_png_or_clean_skip(nominal_path, tmp_path):
+    from typer.testing import CliRunner
+
+    out = tmp_path / "snap.png"
+    res = CliRunner().invoke(_inspect_app(), ["inspect", str(nominal_path), "--png", str(out)])
+    assert res.exit_code == 0, res.output
+    if out.is_file():
+        assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    else:
+        assert "--png skipped: no OpenGL backend available" in res.output
+
+
+def test_inspect_unbuildable_exits_2(small_spec_data, tmp_path):
+    import yaml
+    from typer.testing import CliRunner
+
+    data = {**small_spec_data, "object": {**small_spec_data["object"], "size_m": [0.3, 0.7, 0.3]}}
+    path = tmp_path / "wide.yaml"
+    path.write_text(yaml.safe_dump(data))
+    res = CliRunner().invoke(_inspect_app(), ["inspect", str(path)])
+    assert res.exit_code == 2
+    assert "object.size_m: the 0.30 x 0.70 m box does not fit" in res.output
