@@ -121,7 +121,7 @@ class Keyframer:
         return dict(
             pos_target=np.zeros((4, 3)), pos_w=np.zeros(4),
             rot_target=np.tile(np.eye(3), (4, 1, 1)), rot_w=np.zeros((4, 3)),
-            com_target=np.zeros(2), com_tol=np.array(0.04), com_w=np.array(0.0),
+            com_target=np.zeros(2), com_tol=np.array(0.06), com_w=np.array(0.0),
             load_mass=np.array(0.0), posture_target=post_t, posture_w=post_w,
             torso_up_w=np.array(prior["torso_up"]), pelvis_rot_target=np.eye(3),
             pelvis_rot_w=np.array([0.0, 3.0, 0.0]), obs_center=center, obs_rot=rot,
@@ -134,13 +134,13 @@ class Keyframer:
         pb["pos_target"][0:2], pb["pos_w"][0:2] = feet_pos, FOOT_POS_W
         pb["rot_target"][0:2], pb["rot_w"][0:2] = feet_rot, FOOT_ROT_W
         pb["com_target"] = feet_pos[:, :2].mean(0)
-        pb["com_w"] = np.array(3000.0)
+        pb["com_w"] = np.array(300.0)
 
     @staticmethod
     def set_palms(pb: dict, palm_pos, palm_rot, full_rot: bool, load_kg: float) -> None:
         pb["pos_target"][2:4], pb["pos_w"][2:4] = palm_pos, PALM_POS_W
         pb["rot_target"][2:4] = palm_rot
-        pb["rot_w"][2:4] = [PALM_ROT_W if full_rot else 0.0, 0.0, PALM_ROT_W]
+        pb["rot_w"][2:4] = [0.1 * PALM_ROT_W if full_rot else 0.0, 0.0, PALM_ROT_W]
         pb["load_mass"] = np.array(load_kg)
 
     def solve(self, pb: dict, x0: np.ndarray) -> tuple[np.ndarray, dict]:

@@ -75,12 +75,16 @@ def _box_path(t, sp: StagePlan, tp: TaskPlan, carry_walk) -> tuple[np.ndarray, d
     t_grasp = g0 + GRASP_CLOSE_SHARE * (g1 - g0)
     t_clear = g0 + LIFT_CLEAR_SHARE * (g1 - g0)
     t_place = p0 + PLACE_SETTLE_SHARE * (p1 - p0)
-    lift = np.array([tp.box0, [*tp.box0, 0, 0, 0.05], tp.carry_box])
+    lift = np.array([tp.box0, tp.box0 + np.array([0.0, 0.0, 0.05]), tp.carry_box])
     box = via_spline(t, np.array([t_grasp, t_clear, g1]), lift)
     carry = tp.carry_box + carry_walk.pelvis_offset
+    # raise the box during the walk where it must pass above the platform edge
+    raise_m = max(0.0, tp.place_via[0][2] - tp.carry_box[2]) if len(tp.place_via) > 2 else 0.0
+    ramp = minjerk((t - (c0 + 0.25 * (c1 - c0))) / (0.45 * (c1 - c0)))
+    carry[:, 2] += raise_m * ramp
     sel = (t > c0) & (t <= c1)
     box[sel] = carry[sel]
-    via = [tp.carry_box + tp.carry_delta, *tp.place_via]
+    via = [tp.carry_box + tp.carry_delta + [0, 0, raise_m], *tp.place_via]
     kt = p0 + np.array([i * PLACE_SETTLE_SHARE / (len(via) - 1) for i in range(len(via))]) * (
         p1 - p0
     )
