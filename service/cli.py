@@ -66,6 +66,7 @@ def worker(
         poll_s=s.worker_poll_s,
         reaper_interval_s=s.reaper_interval_s,
         max_jobs=max_jobs,
+        job_timeout_s=s.job_timeout_s,
     )
 
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Annotated, Any
 
 import anyio
@@ -22,7 +22,11 @@ class ServiceState:
     settings: Settings
     engine: Engine
     factory: sessionmaker[Session]
-    workers: list[Any] = field(default_factory=list)  # local worker processes
+    local: Any = None  # service.worker.LocalWorkers when serve runs local workers
+
+    @property
+    def workers(self) -> list[Any]:
+        return list(self.local.procs) if self.local is not None else []
 
 
 def get_state(request: Request) -> ServiceState:

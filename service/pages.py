@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import html
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse
 from sqlalchemy import func, select
 
 from service.deps import StateDep
 from service.models import Job, Owner
+from service.viewer_pages import jobs_panel_html
 
 router = APIRouter(include_in_schema=False)
 DEMO_OWNER = "demo"
@@ -25,7 +26,7 @@ def _row(j: Job) -> str:
 
 
 @router.get("/", response_class=HTMLResponse)
-def index(state: StateDep) -> str:
+def index(state: StateDep, request: Request) -> str:
     """Counts of all jobs by status, and the public demo owner's jobs (others stay private)."""
     with state.factory() as s:
         counts = dict(s.execute(select(Job.status, func.count()).group_by(Job.status)).all())
@@ -48,5 +49,6 @@ def index(state: StateDep) -> str:
         "<a href='/readyz'>readiness</a></p>"
         f"<p>Jobs: {html.escape(count_s)}</p><h2>Demo jobs</h2>"
         "<table id='jobs'><tr><th>id</th><th>variant</th><th>kind</th><th>method</th>"
-        f"<th>status</th><th>progress</th><th>failure</th></tr>{rows}</table></body></html>"
+        f"<th>status</th><th>progress</th><th>failure</th></tr>{rows}</table>"
+        f"{jobs_panel_html(state, request)}</body></html>"
     )

@@ -13,7 +13,7 @@ class Settings(BaseSettings):
 
     model_config = SettingsConfigDict(env_prefix="EXECHOI_", extra="ignore", frozen=True)
 
-    data_dir: Path = Field(Path(".exechoi"), description="where the SQLite file and demo key live")
+    data_dir: Path = Field(Path("data"), description="where the SQLite file and demo key live")
     database_url: str | None = Field(None, description="SQLAlchemy URL; default SQLite in data_dir")
     api_keys: str = Field(
         "", description="bootstrap keys 'owner:key,owner2:key2' (created hashed at start-up)"
@@ -29,6 +29,9 @@ class Settings(BaseSettings):
     reaper_interval_s: float = Field(5.0, gt=0.05, le=600.0)
     worker_poll_s: float = Field(1.0, gt=0.01, le=60.0, description="idle worker poll [s]")
     retry_after_s: int = Field(2, ge=1, le=3600, description="Retry-After sent with 202/429")
+    job_timeout_s: float = Field(
+        3600.0, gt=1.0, le=7 * 86400.0, description="a run longer than this fails as timeout [s]"
+    )
     sse_poll_s: float = Field(0.25, gt=0.01, le=10.0)
     run_migrations: bool = Field(True, description="alembic upgrade head at start-up")
 

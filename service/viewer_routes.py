@@ -277,3 +277,12 @@ def ui_logout() -> Response:
     resp = RedirectResponse("/", status_code=303)
     resp.delete_cookie(KEY_COOKIE, path="/")
     return resp
+
+
+def _include_pages() -> None:
+    from service.viewer_pages import router as pages_router
+
+    router.include_router(pages_router)
+
+
+_include_pages()  # the front page's live job list rides on the same include in service/app.py

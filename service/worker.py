@@ -11,6 +11,7 @@ import importlib
 import logging
 import multiprocessing as mp
 import os
+import signal
 import socket
 import threading
 import time
@@ -45,8 +46,15 @@ def new_worker_id() -> str:
 class _Lease:
     """Keeps the lease alive between progress events (long XLA compiles) in a thread."""
 
-    def __init__(self, factory: sessionmaker[Session], c: Claim, lease_s: float):
-        self.factory, self.c, self.lease_s = factory, c, lease_s
+    def __init__(
+        self,
+        factory: sessionmaker[Session],
+        c: Claim,
+        lease_s: float,
+        timeout_s: float | None = None,
+    ):
+        self.factory, self.c, self.lease_s, self.timeout_s = factory, c, lease_s, timeout_s
+        self._t0 = time.monotonic()
         self.cancel = False
         self.lost = False
         self._last_event = 0.0
@@ -64,7 +72,22 @@ class _Lease:
 
     def _beat(self) -> None:
         while not self._stop.wait(max(self.lease_s / 3.0, 0.2)):
+            if self.timeout_s is not None and time.monotonic() - self._t0 > self.timeout_s:
+                self._time_out()
+                return
             self._touch(None)
+
+    def _time_out(self) -> None:
+        """A run past the job timeout (e.g. a hung XLA call) fails loudly: the job is
+        finished as `timeout` and this worker process exits (serve restarts local workers)."""
+        msg = f"run exceeded the job timeout of {self.timeout_s:.0f} s"
+        log.error("job %s: %s; worker exits", self.c.job_id, msg)
+        self.lost = self.cancel = True
+        try:
+            finish(self.factory, self.c, Outcome(JobStatus.failed, msg, "timeout"))
+        except Exception:
+            log.exception("could not record the timeout of job %s", self.c.job_id)
+        os._exit(70)
 
     def _touch(self, progress: dict[str, Any] | None) -> None:
         if self.lost:
@@ -117,9 +140,13 @@ class _Unavailable(Exception):
     pass
 
 
-def run_claim(factory: sessionmaker[Session], c: Claim, lease_s: float) -> Outcome | None:
-    """Run one claimed job and write its outcome, fenced; None if the lease was lost."""
-    with _Lease(factory, c, lease_s) as lease:
+def run_claim(
+    factory: sessionmaker[Session], c: Claim, lease_s: float, timeout_s: float | None = None
+) -> Outcome | None:
+    """Run one claimed job and write its outcome, fenced; None if the lease was lost.
+
+    With timeout_s, a run that takes longer ends this process (only in worker processes)."""
+    with _Lease(factory, c, lease_s, timeout_s) as lease:
         out = _execute(c, lease)
     if lease.lost:
         log.warning("job %s attempt %s: lease lost, result discarded", c.job_id, c.attempt)
@@ -181,8 +208,14 @@ def worker_main(
     reaper_interval_s: float = 5.0,
     stop_event: Any = None,
     max_jobs: int | None = None,
+    job_timeout_s: float | None = 3600.0,
 ) -> None:
-    """The worker loop: reap, claim, run, repeat until stop_event is set (or max_jobs done)."""
+    """The worker loop: reap, claim, run, repeat until stop_event is set, SIGTERM arrives, or
+    max_jobs are done. stop_event is an in-process threading.Event (a multiprocessing Event
+    can deadlock its setter when a waiting process is killed, so processes get SIGTERM)."""
+    stop_event = stop_event or threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, lambda *_: stop_event.set())
     logging.basicConfig(level=logging.INFO, format="%(asctime)s worker %(message)s")
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.abspath(".jax_cache"))
     engine = make_engine(db_url)
@@ -211,7 +244,7 @@ def worker_main(
                 _wait(stop_event, poll_s)
                 continue
             log.info("claimed job %s (%s/%s) attempt %s", c.job_id, c.kind, c.method, c.attempt)
-            out = run_claim(factory, c, lease_s)
+            out = run_claim(factory, c, lease_s, job_timeout_s)
             log.info("job %s -> %s", c.job_id, out.status if out else "lease lost")
             done += 1
             if max_jobs is not None and done >= max_jobs:
@@ -220,39 +253,49 @@ def worker_main(
         engine.dispose()
 
 
-def start_local_workers(
-    db_url: str, n: int, *, lease_s: float, poll_s: float, reaper_interval_s: float
-) -> tuple[list[Any], Any]:
-    """Spawn n worker processes (spawn start method: never fork a JAX process)."""
-    ctx = mp.get_context("spawn")
-    stop = ctx.Event()
-    procs = []
-    for i in range(n):
-        p = ctx.Process(
+class LocalWorkers:
+    """N spawned worker processes (spawn start method: never fork a JAX process)."""
+
+    def __init__(self, db_url: str, n: int, **worker_kw: Any):
+        self.ctx = mp.get_context("spawn")
+        self.stopping = False
+        self.db_url, self.worker_kw = db_url, worker_kw
+        self.procs: list[Any] = [self._spawn(i) for i in range(n)]
+
+    def _spawn(self, i: int) -> Any:
+        p = self.ctx.Process(
             target=worker_main,
-            args=(db_url,),
-            kwargs={
-                "lease_s": lease_s,
-                "poll_s": poll_s,
-                "reaper_interval_s": reaper_interval_s,
-                "stop_event": stop,
-            },
+            args=(self.db_url,),
+            kwargs=self.worker_kw,
             name=f"exechoi-worker-{i}",
             daemon=True,
         )
         p.start()
-        procs.append(p)
-    return procs, stop
+        return p
 
+    def restart_dead(self) -> int:
+        """Replace workers that exited (crash, job timeout); the number restarted."""
+        if self.stopping:
+            return 0
+        n = 0
+        for i, p in enumerate(self.procs):
+            if not p.is_alive():
+                log.warning("local worker %s exited (code %s); restarting", p.name, p.exitcode)
+                self.procs[i] = self._spawn(i)
+                n += 1
+        return n
 
-def stop_local_workers(procs: list[Any], stop: Any, grace_s: float = 5.0) -> None:
-    """Ask workers to stop; terminate any still busy after the grace period (its lease
-    expires and the reaper requeues the job)."""
-    stop.set()
-    deadline = time.monotonic() + grace_s
-    for p in procs:
-        p.join(timeout=max(0.0, deadline - time.monotonic()))
-    for p in procs:
-        if p.is_alive():
-            p.terminate()
-            p.join(timeout=5)
+    def stop(self, grace_s: float = 5.0) -> None:
+        """SIGTERM every worker (each finishes its idle wait and exits); kill any still busy
+        after the grace period (its lease expires and the reaper requeues the job)."""
+        self.stopping = True
+        for p in self.procs:
+            if p.is_alive():
+                p.terminate()
+        deadline = time.monotonic() + grace_s
+        for p in self.procs:
+            p.join(timeout=max(0.0, deadline - time.monotonic()))
+        for p in self.procs:
+            if p.is_alive():
+                p.kill()
+                p.join(timeout=5)
