@@ -86,8 +86,6 @@ async def _reaper(state: ServiceState) -> None:
         await asyncio.sleep(state.settings.reaper_interval_s)
         try:
             await anyio.to_thread.run_sync(reap, state.factory)
-            if state.local is not None:
-                state.local.restart_dead()
         except Exception:
             log.exception("reaper pass failed")
 
@@ -127,16 +125,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         state = await anyio.to_thread.run_sync(_startup, settings)
+        stop = None
         if settings.workers > 0:
-            from service.worker import LocalWorkers
+            from service.worker import start_local_workers
 
-            state.local = LocalWorkers(
+            state.workers, stop = start_local_workers(
                 settings.db_url(),
                 settings.workers,
                 lease_s=settings.lease_s,
                 poll_s=settings.worker_poll_s,
                 reaper_interval_s=settings.reaper_interval_s,
-                job_timeout_s=settings.job_timeout_s,
             )
         app.state.svc = state
         reaper = asyncio.create_task(_reaper(state))
@@ -144,8 +142,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             reaper.cancel()
-            if state.local is not None:
-                await anyio.to_thread.run_sync(state.local.stop)
+            if stop is not None:
+                from service.worker import stop_local_workers
+
+                await anyio.to_thread.run_sync(stop_local_workers, state.workers, stop)
             state.engine.dispose()
 
     app = FastAPI(
