@@ -86,6 +86,8 @@ async def _reaper(state: ServiceState) -> None:
         await asyncio.sleep(state.settings.reaper_interval_s)
         try:
             await anyio.to_thread.run_sync(reap, state.factory)
+            if state.local is not None:
+                state.local.restart_dead()
         except Exception:
             log.exception("reaper pass failed")
 
@@ -125,16 +127,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         state = await anyio.to_thread.run_sync(_startup, settings)
-        stop = None
         if settings.workers > 0:
-            from service.worker import start_local_workers
+            from service.worker import LocalWorkers
 
-            state.workers, stop = start_local_workers(
+            state.local = LocalWorkers(
                 settings.db_url(),
                 settings.workers,
                 lease_s=settings.lease_s,
                 poll_s=settings.worker_poll_s,
                 reaper_interval_s=settings.reaper_interval_s,
+                job_timeout_s=settings.job_timeout_s,
             )
         app.state.svc = state
         reaper = asyncio.create_task(_reaper(state))
@@ -142,10 +144,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             yield
         finally:
             reaper.cancel()
-            if stop is not None:
-                from service.worker import stop_local_workers
-
-                await anyio.to_thread.run_sync(stop_local_workers, state.workers, stop)
+            if state.local is not None:
+                await anyio.to_thread.run_sync(state.local.stop)
             state.engine.dispose()
 
     app = FastAPI(
@@ -163,6 +163,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router)
     app.include_router(results.router)
     app.include_router(pages.router)
+    from service import viewer_routes  # planner_ui: /viewer, recordings, live job list
+
+    app.include_router(viewer_routes.router)
     from service import viewer_routes  # planner_ui: /viewer, recordings, live job list
 
     app.include_router(viewer_routes.router)
