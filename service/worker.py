@@ -174,6 +174,10 @@ def _execute(c: Claim, lease: _Lease) -> Outcome:
     except Exception as exc:
         if cancelled is not None and isinstance(exc, cancelled):
             return Outcome(JobStatus.cancelled, "cancelled on request", "cancelled")
+        infeasible = getattr(runner, "Infeasible", None)
+        if infeasible is not None and isinstance(exc, infeasible):
+            reason = getattr(exc, "reason", str(exc))
+            return Outcome(JobStatus.failed, f"infeasible variant: {reason}", "infeasible")
         from core.spec import SpecError
 
         cls = "bad_spec" if isinstance(exc, SpecError) else "runner_error"
