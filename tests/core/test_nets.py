@@ -320,7 +320,7 @@ def _rollout_and_opt_step(ctrl, inputs):
     output (weight decay on, so a leaf left in the optimiser would move even at zero grad)."""
     params, static = eqx.partition(ctrl, trainable_filter(ctrl))
 
-    def loss(p):
+    def loss(p, inputs):
         c = eqx.combine(p, static)
         outs = _rollout(c, inputs)
         reg = regularisers(c, outs, outs.delta_tau[:, :3] + 1.0, inputs.bio_qdot)
@@ -335,10 +335,10 @@ def _rollout_and_opt_step(ctrl, inputs):
         )
         return total, (outs, reg)
 
-    grads, (outs, reg) = eqx.filter_grad(loss, has_aux=True)(params)
+    (grads, d_inputs), (outs, reg) = jax.grad(loss, argnums=(0, 1), has_aux=True)(params, inputs)
     opt = optax.adamw(1e-2, weight_decay=0.1)
     updates, _ = opt.update(grads, opt.init(params), params)
-    return outs, reg, eqx.combine(eqx.apply_updates(params, updates), static)
+    return outs, reg, eqx.combine(eqx.apply_updates(params, updates), static), d_inputs
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -346,7 +346,7 @@ def test_switch_disables_part_and_its_parameters(method):
     sw = Switches.for_method(method)
     ctrl = _ctrl(sw, perturb=1.0)
     inputs = _inputs(16, DIMS, 2.0, (H,))
-    outs, reg, new = _rollout_and_opt_step(ctrl, inputs)
+    outs, reg, new, d_inputs = _rollout_and_opt_step(ctrl, inputs)
     _, w_c = constant_schedule(CONST_W, CFG.w_tot)
     # Each part: off -> neutral outputs exactly; on -> the outputs really move.
     assert (np.all(np.asarray(outs.delta_tau) == 0) and np.all(np.asarray(outs.alpha_d) == 1)) == (
@@ -360,8 +360,10 @@ def test_switch_disables_part_and_its_parameters(method):
         and float(reg["lambda"]) == 0.0
     ) == (not sw.lagbiopn)
     assert np.all(np.asarray(outs.h_next) == 0) == (not sw.limn)
-    for v in jax.tree_util.tree_leaves(outs) + list(reg.values()):
+    # Finite values, and finite gradients into the state (what BPTT passes back to physics).
+    for v in jax.tree_util.tree_leaves((outs, reg, d_inputs)):
         assert np.all(np.isfinite(v))
+    assert float(jnp.max(jnp.abs(d_inputs.q))) > 0
 
     parts = {
         "pcrnn": lambda c: c.pcrnn.net,
