@@ -46,6 +46,20 @@ fitted offline by `distill` and saved with `save_prior` (eqx.tree_serialise_leav
 versioned by format and spec hash). Its gate λ̃(z̃) is trained during execution
 (NetConfig.train_prior_gate), which is what L_λ regularises.
 
+Offline prior (before execution; host side)::
+
+    q, qd, qdd, tau = teacher_from_rollout(q_hinge, qd_hinge, tau_hinge, dt_s)  # feasible run
+    prior = distill(ctrl.prior, q, qd, qdd, tau, steps, key, teacher_ctx=ctx)   # Eq. 8
+    path = save_prior(out_dir, prior, spec.content_hash())  # lagbiopn-v1-<hash16>.eqx + .json
+
+Recommended inputs (the loop's choice; all documented on make_feature / StepInputs):
+  object_pose position relative to the pelvis; scene_context pre-normalised (object mass /
+  body mass, μ, platform height / stature); bio_qddot = the draft's hinge acceleration at t_k
+  (so τ_bio is the prior's torque for the intended motion); bio_ctx (NetDims.n_prior_ctx) =
+  gravity direction in the pelvis frame and palm gates × object mass / body mass, since a
+  hinge-only V(q) cannot see pelvis tilt or the carried load. Init leaves are strongly typed
+  (no weak types), so the first optimiser update does not retrace the BPTT graph.
+
 Units: ε_τ is eps_tau_frac · torque limit [N·m] when limits are given to init, else
 eps_tau_frac in units of each actuator's limit. τ_bio is in N·m of the prior's coordinates;
 NetConfig.tau_scale_nm / power_scale_w normalise the L_bio and L_dist terms.
@@ -73,6 +87,7 @@ from core.nets.distill import (
     prior_filename,
     psi_filter,
     save_prior,
+    teacher_from_rollout,
 )
 from core.nets.feature import augment, make_feature
 from core.nets.lagbiopn import (
@@ -127,5 +142,6 @@ __all__ = [
     "schedule_loss",
     "soft_pos",
     "step",
+    "teacher_from_rollout",
     "trainable_filter",
 ]

@@ -49,6 +49,30 @@ def _teacher_arrays(q, qd, qdd, tau, ctx, n: int, n_ctx: int) -> tuple[Array, ..
     return (*out, jnp.asarray(ctx))
 
 
+def teacher_from_rollout(
+    q: np.ndarray, qdot: np.ndarray, tau: np.ndarray, dt_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Teacher samples from one feasible rollout at the prior's coordinates (host side).
+
+    Args:
+      q, qdot: (H+1, n) states x_0..x_H [rad, rad/s]; tau: (H, n) torque applied at k [N·m];
+      dt_s: control step [s].
+    Returns:
+      (q_k, q̇_k, q̈_k, τ_k) for k = 0..H−1, each (H, n), with q̈_k = (q̇_{k+1} − q̇_k)/Δt (the
+      acceleration the semi-implicit step realised under τ_k).
+    """
+    q, qdot, tau = (np.asarray(a, np.float64) for a in (q, qdot, tau))
+    if q.ndim != 2 or qdot.shape != q.shape or tau.shape != (q.shape[0] - 1, q.shape[1]):
+        raise ValueError(
+            f"teacher_from_rollout: shapes q {q.shape}, qdot {qdot.shape}, tau"
+            f" {tau.shape}; expected (H+1, n), (H+1, n), (H, n)"
+        )
+    if not dt_s > 0:
+        raise ValueError(f"teacher_from_rollout: dt_s {dt_s!r} must be > 0 s")
+    qdd = np.diff(qdot, axis=0) / dt_s
+    return q[:-1], qdot[:-1], qdd, tau
+
+
 def dataset_dist_loss(
     prior,
     q,

@@ -35,6 +35,7 @@ from core.nets import (
     save_prior,
     schedule_loss,
     step,
+    teacher_from_rollout,
     trainable_filter,
 )
 from core.nets.lagbiopn import christoffel_cqd
@@ -312,6 +313,19 @@ def test_distillation_lowers_dist_loss_on_toy_teacher():
     after = float(loss(fitted, q, qd, qdd, tau))
     assert after < 0.1 * before, (before, after)
     assert _same(fitted.gate, prior.gate)  # distillation trains ψ only
+
+
+@eqx.filter_jit
+def test_teacher_from_rollout_exact_on_constant_acceleration():
+    # q(t) = q0 + v0 t + ½ a t²  ->  q̇(t) = v0 + a t, so (q̇_{k+1} − q̇_k)/Δt = a exactly.
+    dt, a = 0.05, np.array([2.0, -3.0])
+    t = dt * np.arange(11)[:, None]
+    q, qd = 0.1 + 0.5 * t + 0.5 * a * t**2, 0.5 + a * t
+    tq, tqd, tqdd, ttau = teacher_from_rollout(q, qd, np.ones((10, 2)), dt)
+    assert tq.shape == tqd.shape == tqdd.shape == ttau.shape == (10, 2)
+    np.testing.assert_allclose(tqdd, np.tile(a, (10, 1)), rtol=1e-9)
+    with pytest.raises(ValueError, match="expected"):
+        teacher_from_rollout(q, qd, np.ones((11, 2)), dt)
 
 
 @eqx.filter_jit
