@@ -214,9 +214,9 @@ def test_mass_matrix_positive_definite_humanoid_size():
 ARM = dict(m1=1.3, m2=0.8, l1=0.5, lc1=0.22, lc2=0.3, i1=0.04, i2=0.02, g0=9.81)
 
 
-def _arm_m(q):
+def _arm_m(q, xp=jnp):
     a = ARM
-    c2 = jnp.cos(q[1])
+    c2 = xp.cos(q[1])
     m11 = (
         a["m1"] * a["lc1"] ** 2
         + a["m2"] * (a["l1"] ** 2 + a["lc2"] ** 2 + 2 * a["l1"] * a["lc2"] * c2)
@@ -225,7 +225,7 @@ def _arm_m(q):
     )
     m12 = a["m2"] * (a["lc2"] ** 2 + a["l1"] * a["lc2"] * c2) + a["i2"]
     m22 = a["m2"] * a["lc2"] ** 2 + a["i2"]
-    return jnp.array([[m11, m12], [m12, m22]])
+    return xp.array([[m11, m12], [m12, m22]])
 
 
 def _arm_v(q):
@@ -236,15 +236,42 @@ def _arm_v(q):
     )
 
 
-def _arm_tau(q, qd, qdd):
+def _arm_tau(q, qd, qdd, xp=jnp):
     """Closed-form inverse dynamics M q̈ + C q̇ + g of the arm above."""
     a = ARM
-    hc = a["m2"] * a["l1"] * a["lc2"] * jnp.sin(q[1])
-    cqd = jnp.array([-hc * (2 * qd[0] * qd[1] + qd[1] ** 2), hc * qd[0] ** 2])
+    hc = a["m2"] * a["l1"] * a["lc2"] * xp.sin(q[1])
+    cqd = xp.array([-hc * (2 * qd[0] * qd[1] + qd[1] ** 2), hc * qd[0] ** 2])
     k1 = (a["m1"] * a["lc1"] + a["m2"] * a["l1"]) * a["g0"]
     k2 = a["m2"] * a["lc2"] * a["g0"]
-    g = jnp.array([k1 * jnp.cos(q[0]) + k2 * jnp.cos(q[0] + q[1]), k2 * jnp.cos(q[0] + q[1])])
-    return _arm_m(q) @ qdd + cqd + g
+    g = xp.array([k1 * xp.cos(q[0]) + k2 * xp.cos(q[0] + q[1]), k2 * xp.cos(q[0] + q[1])])
+    return _arm_m(q, xp) @ qdd + cqd + g
+
+
+def test_two_link_closed_form_is_mujocos_inverse_dynamics():
+    """The reference itself: MuJoCo C's mj_inverse on the same arm (hinges about z, links
+    along +x at q = 0, gravity −y, COM inertia I_i about z) gives the closed form above."""
+    import mujoco
+
+    a = ARM
+    links = ""
+    for i, pos in ((1, "0 0 0"), (2, f"{a['l1']} 0 0")):
+        links += (f'<body name="l{i}" pos="{pos}"><joint name="j{i}" axis="0 0 1"/>'
+                  f'<inertial pos="{a[f"lc{i}"]} 0 0" mass="{a[f"m{i}"]}"'
+                  f' diaginertia="0.03 0.03 {a[f"i{i}"]}"/>')  # fmt: skip
+    xml = (f'<mujoco><option gravity="0 -{a["g0"]} 0"/><worldbody>{links}</body></body>'
+           "</worldbody></mujoco>")  # fmt: skip
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(20)
+    for _ in range(10):
+        d.qpos[:], d.qvel[:], d.qacc[:] = (
+            rng.uniform(-3, 3, 2),
+            rng.normal(size=2),
+            2 * rng.normal(size=2),
+        )
+        mujoco.mj_inverse(m, d)
+        want = _arm_tau(d.qpos.copy(), d.qvel.copy(), d.qacc.copy(), xp=np)
+        np.testing.assert_allclose(d.qfrc_inverse, want, rtol=1e-10, atol=1e-10)
 
 
 def _arm_states(seed: int, n: int, dtype=np.float32):
