@@ -35,7 +35,8 @@ def _clearance(sim, draft) -> dict:
     floor = sim.geom_ids["floor"]
     obj_body = m.body("object").id
     body_geoms = [g for g in range(m.ngeom) if 0 < m.geom_bodyid[g] < obj_body]
-    feet = {sim.geom_ids[n] for n in ("l_foot_geom", "r_foot_geom")}
+    foot_bodies = {sim.body_ids["l_foot"], sim.body_ids["r_foot"]}
+    feet = {g for g in body_geoms if m.geom_bodyid[g] in foot_bodies}
     obj = sim.geom_ids["object_geom"]
     body_min, foot_floor_min, obj_min = np.inf, np.inf, np.inf
     worst = ("", -1)

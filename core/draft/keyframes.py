@@ -106,7 +106,10 @@ class Keyframer:
         io = len(boxes)  # the object: everything but hands and forearms keeps clear of it
         center[io], half[io] = obj_pos, obj_half
         mask[:, io] = [0.0 if ("palm" in n or "forearm" in n) else 1.0 for n in names]
-        floor = np.array([0.0 if "foot" in n else 1.0 for n in names])
+        foot_bodies = {self.sim.body_ids["l_foot"], self.sim.body_ids["r_foot"]}
+        body_of = self.sim.mj_model.geom_bodyid
+        on_foot = [body_of[g] in foot_bodies for g in self.facts.humanoid_geoms]
+        floor = np.array([0.0 if f else 1.0 for f in on_foot])  # soles stand on the floor
         rng = hinge_ranges_rad(self.sim)
         lo = np.concatenate([[-10, -10, 0.2, -np.pi, -np.pi, -np.pi], rng[:, 0]])
         hi = np.concatenate([[10, 10, 2.5, np.pi, np.pi, np.pi], rng[:, 1]])
@@ -121,7 +124,7 @@ class Keyframer:
         return dict(
             pos_target=np.zeros((4, 3)), pos_w=np.zeros(4),
             rot_target=np.tile(np.eye(3), (4, 1, 1)), rot_w=np.zeros((4, 3)),
-            com_target=np.zeros(2), com_tol=np.array(0.06), com_w=np.array(0.0),
+            com_target=np.zeros(2), com_tol=np.array(0.09), com_w=np.array(0.0),
             load_mass=np.array(0.0), posture_target=post_t, posture_w=post_w,
             torso_up_w=np.array(prior["torso_up"]), pelvis_rot_target=np.eye(3),
             pelvis_rot_w=np.array([0.0, 3.0, 0.0]), obs_center=center, obs_rot=rot,
