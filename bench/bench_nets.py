@@ -42,6 +42,7 @@ def main() -> None:
         NetConfig,
         NetDims,
         StepInputs,
+        dataset_dist_loss,
         distill,
         init,
         regularisers,
@@ -75,13 +76,20 @@ def main() -> None:
 
     f_bptt, r_bptt, _ = _timed(eqx.filter_jit(jax.value_and_grad(loss)), params)
 
+    # Synthetic teacher with the prior's own structure: another random LagBioPN's τ_bio.
     n = args.teacher_rows
-    tq = rng.standard_normal((n, 29)).astype(np.float32)
-    teacher = (tq, tq, tq, 50.0 * tq)
+    truth = init(jax.random.PRNGKey(9), dims, cfg).prior
+    tq, tqd, tqdd, tctx = (jnp.asarray(rng.standard_normal((n, k)), jnp.float32)
+                           for k in (29, 29, 29, 4))  # fmt: skip
+    ttau = eqx.filter_jit(jax.vmap(truth.tau_bio))(tq, tqd, tqdd, tctx)
+    loss_fn = eqx.filter_jit(dataset_dist_loss)
+    before = float(loss_fn(ctrl.prior, tq, tqd, tqdd, ttau, tctx))
     t = time.perf_counter()
-    jax.block_until_ready(distill(ctrl.prior, *teacher, args.distill_steps, jax.random.PRNGKey(1),
-                                  teacher_ctx=np.zeros((n, 4), np.float32)))  # fmt: skip
+    fitted = distill(ctrl.prior, tq, tqd, tqdd, ttau, args.distill_steps, jax.random.PRNGKey(1),
+                     teacher_ctx=tctx, lr=1e-3)  # fmt: skip
+    jax.block_until_ready(fitted)
     t_distill = time.perf_counter() - t
+    after = float(loss_fn(fitted, tq, tqd, tqdd, ttau, tctx))
     n_train = sum(x.size for x in jax.tree_util.tree_leaves(params) if eqx.is_array(x))
     out = {
         "device": str(jax.devices()[0]), "dims": "29 hinges, M=4, d_h=16, width 64, depth 2",
@@ -89,6 +97,8 @@ def main() -> None:
         "step_first_call_s": f_step, "step_s": r_step,
         f"bptt_H{args.horizon}_first_call_s": f_bptt, f"bptt_H{args.horizon}_s": r_bptt,
         f"distill_{args.distill_steps}_steps_s_incl_compile": round(t_distill, 2),
+        "distill_L_dist_before_after": [round(before, 3), round(after, 3)],
+        "teacher_tau_rms_nm": round(float(jnp.sqrt(jnp.mean(ttau**2))), 3),
         "load_avg_1min": os.getloadavg()[0],
     }  # fmt: skip
     print(json.dumps(out, indent=1))
