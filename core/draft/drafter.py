@@ -110,7 +110,7 @@ def make_draft(sim, *, horizon: int | None = None) -> Draft:
     a = sim.object_qpos_adr
     rel_pos, rel_quat = relative_transforms(site_pos, site_mat, qpos[:, a : a + 3],
                                             qpos[:, a + 3 : a + 7])  # fmt: skip
-    events = {k: round(v / dt) for k, v in tl.events_s.items()}
+    events = {k: int(np.ceil(v / dt - 1e-9)) for k, v in tl.events_s.items()}
     draft = Draft(
         t_s=t, qpos=qpos, qvel=qvel, contacts=contacts, gates=phase_gates(t, contacts),
         t_rel_pos=rel_pos, t_rel_quat=rel_quat, stage_names=sp.names, stage_bounds_s=sp.bounds_s,
