@@ -470,6 +470,14 @@ def test_feature_shape_bounds_and_errors():
         make_feature(args[0], args[1], jnp.zeros(6), *args[3:])
 
 
+def test_switches_from_method_and_spec():
+    from core.spec import ModuleSwitches
+
+    assert Switches.for_method("exechoi") == Switches()
+    assert Switches.for_method("no-limn") == Switches(limn=False)
+    assert Switches.from_spec(ModuleSwitches(bsnn=False)) == Switches.for_method("no-bsnn")
+
+
 def test_config_rejects_bad_values_naming_field():
     with pytest.raises(ValueError, match=r"config\.alpha_min"):
         NetConfig(alpha_min=1.2)
