@@ -176,3 +176,25 @@ async def test_openapi_has_stable_operation_ids_and_documented_codes(client) -> 
     body = ops["create_job"]["requestBody"]["content"]["application/json"]["schema"]
     assert body == {"$ref": "#/components/schemas/JobCreate"}
     assert "VariantSpec" in doc["components"]["schemas"]
+
+
+@pytest.mark.postgres
+async def test_postgres_backed_api_idempotency_race_and_scoping(tmp_path, pg_url, job_body) -> None:
+    """The same API on PostgreSQL, where concurrent requests really run in parallel."""
+    from service.app import create_app
+    from tests.service.conftest import _truncate, make_settings
+
+    _truncate(pg_url)
+    app = create_app(make_settings(tmp_path, database_url=pg_url))
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+            rs = await asyncio.gather(
+                *[_submit(c, job_body, **{"Idempotency-Key": "pg-race"}) for _ in range(8)]
+            )
+            assert {r.status_code for r in rs} == {202}
+            assert len({r.json()["id"] for r in rs}) == 1
+            jid = rs[0].json()["id"]
+            assert (await c.get(f"/v1/jobs/{jid}", headers=auth(BOB_KEY))).status_code == 404
+            got = await c.get(f"/v1/jobs/{jid}", headers=auth())
+            assert got.status_code == 200 and got.json()["status"] == "queued"
