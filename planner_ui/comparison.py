@@ -59,6 +59,8 @@ class ComparisonView:
         )
         self.frame = 0
         server.scene.set_up_direction("+z")
+        # Shadow maps dominate software (SwiftShader) rendering; the floor tiles need none.
+        server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.adapters = [
             MjSceneAdapter(server, sc.mj_model, self._root(i), offset_m=self._offset(i))
             for i, sc in enumerate(scenes)
@@ -69,8 +71,9 @@ class ComparisonView:
             server.scene.add_label(
                 f"{self._root(i)}/label",
                 f"{variant_label(sc)}\n{_summary_line(sc.data.metrics)}",
-                position=(-0.6, 0.0, 2.1),
+                position=(-0.5, 0.0, 2.05),
                 anchor="bottom-left",
+                font_screen_scale=0.8,
             )
         self.set_layout(layout)
         self.show_frame(0)
@@ -116,8 +119,9 @@ class ComparisonView:
                 ad.set_opacity(GHOST_OPACITY if ghost else None)
         mid_y = -LANE_GAP_M * (len(self.scenes) - 1) / 2 if layout == "lanes" else 0.0
         cam = self.server.initial_camera
-        cam.look_at = (1.1, mid_y, 0.8)
-        cam.position = (1.1 - 4.5, mid_y - 5.0 - 1.2 * len(self.scenes), 3.2)
+        n = len(self.scenes) if layout == "lanes" else 1
+        cam.look_at = (1.1, mid_y, 0.6)
+        cam.position = (-1.6, mid_y - 3.2 - 0.9 * n, 3.4 + 0.6 * n)
 
     def set_selected(self, i: int) -> None:
         self.selected = int(i)
