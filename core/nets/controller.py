@@ -15,6 +15,7 @@ from jax import Array
 
 from core.nets.bsnn import BSNN, constant_schedule, schedule_loss
 from core.nets.config import NetConfig, NetDims, Switches
+from core.nets.distill import prior_hyper, prior_like
 from core.nets.feature import augment, make_feature
 from core.nets.lagbiopn import LagBioPN, bio_step_loss, gate_step_loss
 from core.nets.limn import LiMN
@@ -88,10 +89,11 @@ class Controller(eqx.Module):
 
     def with_prior(self, prior: LagBioPN) -> Controller:
         """The bundle with a distilled prior (shapes must match)."""
-        if prior.n != self.prior.n or prior.gate.in_size != self.zt_dim:
+        have = (prior.n, prior.n_ctx, prior.gate.in_size)
+        need = (self.dims.n_prior, self.dims.n_prior_ctx, self.zt_dim)
+        if have != need:
             raise ValueError(
-                f"with_prior: prior has n={prior.n}, z̃ dim={prior.gate.in_size};"
-                f" the controller needs n={self.prior.n}, z̃ dim={self.zt_dim}"
+                f"with_prior: prior has (n, n_ctx, z̃ dim) = {have}, the controller needs {need}"
             )
         return eqx.tree_at(lambda c: c.prior, self, prior)
 
@@ -279,6 +281,7 @@ def save_controller(path: str | Path, ctrl: Controller, spec_hash: str) -> Path:
         "spec_hash": spec_hash,
         "dims": dataclasses.asdict(ctrl.dims),
         "config": dataclasses.asdict(ctrl.config),
+        "prior": prior_hyper(ctrl.prior),  # may differ from config (a distilled prior)
     }
     path.with_suffix(".json").write_text(json.dumps(header, indent=1, sort_keys=True))
     return path
@@ -300,4 +303,5 @@ def load_controller(path: str | Path, *, expected_spec_hash: str | None = None) 
     cfg["const_weights"] = tuple(cfg["const_weights"])
     dims = NetDims(**header["dims"])
     like = eqx.filter_eval_shape(init, jax.random.PRNGKey(0), dims, NetConfig(**cfg))
+    like = eqx.tree_at(lambda c: c.prior, like, prior_like(header["prior"]))
     return eqx.tree_deserialise_leaves(path, like)

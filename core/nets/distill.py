@@ -174,7 +174,8 @@ def distill(
 # ---- versioned weight files ---------------------------------------------------------------
 
 
-def _hyper(prior: LagBioPN) -> dict:
+def prior_hyper(prior: LagBioPN) -> dict:
+    """The hyperparameters that rebuild this prior's skeleton (JSON-safe)."""
     width = prior.l_net.width_size
     depth = prior.l_net.depth
     zt_dim = prior.gate.in_size
@@ -189,6 +190,23 @@ def _hyper(prior: LagBioPN) -> dict:
         "potential_scale_j": prior.potential_scale_j,
         "lambda_max": prior.lambda_max,
     }
+
+
+def prior_like(hyper: dict) -> LagBioPN:
+    """A shape-only skeleton (eval_shape: no compute) for eqx.tree_deserialise_leaves."""
+    return eqx.filter_eval_shape(
+        LagBioPN.init,
+        jax.random.PRNGKey(0),
+        hyper["n"],
+        hyper["n_ctx"],
+        hyper["zt_dim"],
+        hyper["width"],
+        hyper["depth"],
+        eps_m=hyper["eps_m"],
+        inertia_scale=hyper["inertia_scale"],
+        potential_scale_j=hyper["potential_scale_j"],
+        lambda_max=hyper["lambda_max"],
+    )
 
 
 def prior_filename(spec_hash: str) -> str:
@@ -210,7 +228,7 @@ def save_prior(
     header = {
         "format_version": PRIOR_FORMAT_VERSION,
         "spec_hash": spec_hash,
-        "hyper": _hyper(prior),
+        "hyper": prior_hyper(prior),
         "meta": meta or {},
     }
     path.with_suffix(".json").write_text(json.dumps(header, indent=1, sort_keys=True))
@@ -231,18 +249,5 @@ def load_prior(path: str | Path, *, expected_spec_hash: str | None = None) -> La
             f"{path}: spec_hash {header['spec_hash'][:16]}… does not match the"
             f" expected {expected_spec_hash[:16]}…"
         )
-    h = header["hyper"]
-    like = eqx.filter_eval_shape(
-        LagBioPN.init,
-        jax.random.PRNGKey(0),
-        h["n"],
-        h["n_ctx"],
-        h["zt_dim"],
-        h["width"],
-        h["depth"],
-        eps_m=h["eps_m"],
-        inertia_scale=h["inertia_scale"],
-        potential_scale_j=h["potential_scale_j"],
-        lambda_max=h["lambda_max"],
-    )
+    like = prior_like(header["hyper"])
     return eqx.tree_deserialise_leaves(path, like)

@@ -493,6 +493,12 @@ def test_config_rejects_bad_values_naming_field():
 
 def test_serialise_round_trip(tmp_path):
     ctrl = _ctrl(Switches.for_method("no-bsnn"), perturb=0.5)
+    # A distilled prior may be sized differently from the other nets (width 8, depth 1).
+    small = dict(eps_m=1e-2, inertia_scale=1.0, potential_scale_j=1.0, lambda_max=1.0)
+    prior = LagBioPN.init(jax.random.PRNGKey(21), 3, 1, ctrl.zt_dim, 8, 1, **small)
+    ctrl = ctrl.with_prior(prior)
+    with pytest.raises(ValueError, match="with_prior"):
+        ctrl.with_prior(LagBioPN.init(jax.random.PRNGKey(21), 4, 1, ctrl.zt_dim, 8, 1, **small))
     spec_hash = "ab12" * 16
     path = save_controller(tmp_path / "ctrl.eqx", ctrl, spec_hash)
     back = load_controller(path, expected_spec_hash=spec_hash)
