@@ -51,7 +51,7 @@ def _hinges_for(body, body_name: str) -> None:
                 name=h.name,
                 type=mujoco.mjtJoint.mjJNT_HINGE,
                 axis=np.array(h.axis, float),
-                range=np.deg2rad(h.range_deg),
+                range=np.asarray(h.range_deg, float),  # MjSpec reads degrees (compiler.degree)
                 limited=mujoco.mjtLimited.mjLIMITED_TRUE,
                 armature=ARMATURE_KGM2,
             )
