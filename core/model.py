@@ -144,6 +144,19 @@ def _pd_gains(m, qpos, dof_adr, torque_limit, timestep_s):
     return kp, kd, inertia
 
 
+def _put_model(m: mujoco.MjModel) -> mjx.Model:
+    """mjx.put_model, with the one size-dependent static field made size-independent.
+
+    `_impl.geom_rbound_hfield` is a static numpy field (part of the jit cache key) that MJX
+    reads only for height-field collisions; we have none, so zeroing it lets every worker size,
+    object size and surface placement share one compiled graph per scene structure."""
+    mx = mjx.put_model(m)
+    if m.nhfield == 0:
+        zeros = np.zeros_like(mx._impl.geom_rbound_hfield)
+        mx = mx.tree_replace({"_impl.geom_rbound_hfield": zeros})
+    return mx
+
+
 def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
     """Build the humanoid + scene model for a spec (host work, once per variant).
 
@@ -199,7 +212,7 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
     return SimModel(
         spec=spec,
         mj_model=m,
-        mjx_model=mjx.put_model(m),
+        mjx_model=_put_model(m),
         body_mass_kg=float(np.sum(m.body_mass[1 : m.body("object").id])),
         stature_m=stature_m,
         hinge_names=HINGE_NAMES,

@@ -247,3 +247,51 @@ def test_inspect_unbuildable_exits_2(small_spec_data, tmp_path):
     res = CliRunner().invoke(_inspect_app(), ["inspect", str(path)])
     assert res.exit_code == 2
     assert "object.size_m: the 0.30 x 0.70 m box does not fit" in res.output
+
+
+def test_box_resting_on_platform_edge(sim_small, mjx_step):
+    # DESIGN pitfall (mujoco #2356, #3476): box-on-edge jitter and phantom deep contacts.
+    # Platform: centre x 2.20, 0.60 deep -> near edge at x 1.90; the 0.30 m box centred at
+    # x 1.97 overhangs by 0.08 m with its CoM 0.07 m inside the edge: it must rest still.
+    from mujoco import mjx
+
+    m = sim_small.mj_model
+    d = _stand_data(sim_small)
+    a = sim_small.object_qpos_adr
+    d.qpos[a : a + 3] = (1.97, 0.0, 1.0 + 0.15 - 0.0005)
+    mujoco.mj_forward(m, d)
+    dx = mjx.put_data(m, d)
+    for _ in range(N_AGREE_STEPS):
+        dx = mjx_step(sim_small.mjx_model, dx)
+        mujoco.mj_step(m, d)
+    q = np.asarray(dx.qpos)
+    np.testing.assert_allclose(q[a : a + 3], d.qpos[a : a + 3], atol=QPOS_TOL)
+    np.testing.assert_allclose(q[a : a + 3], (1.97, 0.0, 1.1495), atol=2e-3)
+    b = sim_small.object_dof_adr
+    assert np.abs(np.asarray(dx.qvel)[b : b + 6]).max() < 0.02  # at rest, no jitter
+    pid = sim_small.geom_ids["platform"]
+    oid = sim_small.geom_ids["object_geom"]
+    dists = [v for (g1, g2, _), v in _mjx_contacts(sim_small, dx).items() if {g1, g2} == {pid, oid}]
+    assert len(dists) == 4 and min(dists) > -0.005  # no phantom deep contact
+
+
+def test_variants_share_one_compiled_graph(sim_small, small_spec_data):
+    # a 5th-percentile woman, a bigger box and a higher platform: same scene structure, so
+    # the jitted function must not retrace (workers reuse compiled graphs across jobs)
+    import jax
+    from mujoco import mjx
+
+    data = {
+        **small_spec_data,
+        "worker": {"sex": "female", "percentile": 5},
+        "object": {**small_spec_data["object"], "size_m": [0.4, 0.35, 0.2]},
+        "scene": {
+            **small_spec_data["scene"],
+            "platform": {**small_spec_data["scene"]["platform"], "height_m": 1.4},
+        },
+    }
+    other = build(parse_spec(data))
+    kin = jax.jit(mjx.kinematics)
+    for sim in (sim_small, other):
+        kin(sim.mjx_model, mjx.make_data(sim.mjx_model))
+    assert kin._cache_size() == 1
