@@ -176,12 +176,29 @@ def _frozen_psi(prior: LagBioPN) -> LagBioPN:
     return eqx.tree_at(lambda p: (p.l_net, p.v_net), prior, tuple(frozen))
 
 
+def check_inputs(dims: NetDims, h: Array, inp: StepInputs, d_h: int) -> None:
+    """Trace-time shape check of one example's inputs; ValueError names the field."""
+    want = {
+        "q": dims.n_q, "qdot": dims.n_q, "object_pose": 7, "gates_chi": dims.n_gates,
+        "scene_context": dims.n_ctx, "draft_q": dims.n_q, "draft_qdot": dims.n_q,
+        "bio_q": dims.n_prior, "bio_qdot": dims.n_prior, "bio_qddot": dims.n_prior,
+        "bio_ctx": dims.n_prior_ctx,
+    }  # fmt: skip
+    for name, n in want.items():
+        shape = jnp.shape(getattr(inp, name))
+        if shape != (n,):
+            raise ValueError(f"step: inputs.{name} has shape {shape}, expected ({n},)")
+    if jnp.shape(h) != (d_h,):
+        raise ValueError(f"step: h has shape {jnp.shape(h)}, expected ({d_h},)")
+
+
 def step(ctrl: Controller, h: Array, inp: StepInputs) -> StepOut:
     """One control step k (pure): z_k from the state, z̃_k = [z_k, h_k], then every net.
 
     Switched-off parts return their ablation values: Δτ = 0 and α_d = 1 (pcrnn), the constant
     schedule (bsnn), τ_bio = 0 and λ_bio = 0 (lagbiopn), h_next = h = 0 (limn)."""
     c, sw = ctrl.config, ctrl.config.switches
+    check_inputs(ctrl.dims, h, inp, c.d_h)
     z = make_feature(
         inp.q,
         inp.qdot,

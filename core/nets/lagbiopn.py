@@ -89,8 +89,13 @@ class LagBioPN(eqx.Module):
         )
 
     def _in(self, q: Array, ctx: Array | None) -> Array:
-        if ctx is None or self.n_ctx == 0:
+        if jnp.shape(q) != (self.n,):
+            raise ValueError(f"LagBioPN: q has shape {jnp.shape(q)}, expected ({self.n},)")
+        if self.n_ctx == 0:
             return q
+        if ctx is None or jnp.shape(ctx) != (self.n_ctx,):
+            got = None if ctx is None else jnp.shape(ctx)
+            raise ValueError(f"LagBioPN: ctx is {got}, expected shape ({self.n_ctx},)")
         return jnp.concatenate([q, ctx.astype(q.dtype)])
 
     def chol(self, q: Array, ctx: Array | None = None) -> Array:

@@ -468,6 +468,9 @@ def test_feature_shape_bounds_and_errors():
     np.testing.assert_allclose(z, z_flip, atol=1e-6)
     with pytest.raises(ValueError, match="object_pose has shape"):
         make_feature(args[0], args[1], jnp.zeros(6), *args[3:])
+    bad = StepInputs(**{**vars(inp), "bio_q": jnp.zeros(DIMS.n_prior + 1)})
+    with pytest.raises(ValueError, match=r"inputs\.bio_q has shape"):
+        step(_base_ctrl(), jnp.zeros(CFG.d_h), bad)
 
 
 def test_switches_from_method_and_spec():
