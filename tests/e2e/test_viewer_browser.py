@@ -1,5 +1,5 @@
 """The planner's UI in a real browser: front page (live job list, compare), the live 3D
-comparison of two finished jobs run by the real core.runner (draft-only, H = 24), a timeline
+comparison of two finished jobs run by the real core.runner (draft-only, H = 105), a timeline
 scrub, a non-blank screenshot, and the exported .viser recording in viser's static client.
 
 Skipped only when core.runner does not exist yet or Chromium/Playwright are not installed."""
@@ -33,8 +33,14 @@ def service_with_runner_jobs(tmp_path_factory, small_spec_data: dict) -> Any:
         pytest.skip(why)
     tmp = tmp_path_factory.mktemp("e2e_viewer")
     with running_service(tmp) as (base, app):
+        # The cheapest real run (as tests/service/test_e2e_runner.py): draft-only at the
+        # coarsest step; the drafter needs >= 6.7 s for this task, so H = 105 at dt = 1/15 s.
+        base_spec = {**small_spec_data}
+        base_spec["execution"] = {
+            **small_spec_data["execution"], "dt_s": 1 / 15, "horizon": 105, "iterations": 0,
+        }  # fmt: skip
         for height_m in (1.00, 1.20):
-            spec = {**small_spec_data, "name": f"platform {height_m:.2f} m"}
+            spec = {**base_spec, "name": f"platform {height_m:.2f} m"}
             spec["scene"] = {
                 **spec["scene"],
                 "platform": {**spec["scene"]["platform"], "height_m": height_m},
@@ -46,7 +52,7 @@ def service_with_runner_jobs(tmp_path_factory, small_spec_data: dict) -> Any:
             for jid in ids:
                 row = s.get(ResultRow, uuid.UUID(jid))
                 jobs.append({"id": jid, "metrics": {**row.metrics, **row.ergonomics}})
-        yield base, app, jobs, small_spec_data
+        yield base, app, jobs, base_spec
 
 
 def test_browser_front_page_viewer_scrub_and_recording(service_with_runner_jobs, tmp_path) -> None:
