@@ -1,0 +1,167 @@
+"""Compiled execution functions per model shape, the BPTT loop (Alg. 2) and the baselines."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from mujoco import mjx
+
+from core.execute.frames import frame_facts
+from core.execute.init_ff import inverse_dynamics_ff
+from core.execute.layout import N_HINGE, DraftArrays, Layout, SimArrays
+from core.execute.losses import TERMS, LossWeights, loss_terms, objective
+from core.execute.rollout import Controller, frame0, initial_data, rollout, with_frame0
+
+METHODS = ("draft-only", "pd-only", "exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
+
+
+@dataclass(frozen=True)
+class Compiled:
+    """Jitted functions of one (model shape, H, S, method); reused across jobs of that shape."""
+
+    x0: Callable  # (sa, qpos, qvel) -> d0
+    init_ff: Callable  # (sa, da) -> (units (H, nu), hinge N·m, root N/N·m)
+    forward: Callable  # (sa, params, da, d0) -> frames 0..H
+    loss_grad: Callable  # (sa, params, da, d0, w) -> ((J, per_term, frames), grads)
+    replay: Callable  # (sa, da) -> frames 0..H of the kinematic replay
+
+
+def compile_fns(
+    lay: Layout, horizon: int, substeps: int, dt_s: float, controller: Controller | None = None
+) -> Compiled:
+    """Build (lazily jitted) functions; XLA compiles each on its first call."""
+    del horizon  # shapes come from the arguments; kept in the cache key by the caller
+
+    def frames_of(sa, params, da, d0):
+        traj = rollout(lay, sa, params, da, (d0, None), substeps=substeps, controller=controller)
+        return with_frame0(frame0(lay, sa, d0), traj)
+
+    def loss(params, sa, da, d0, w):
+        fr = frames_of(sa, params, da, d0)
+        j, per_term = objective(loss_terms(lay, fr, da, sa, dt_s), w, dt_s)
+        return j, (per_term, fr)
+
+    def loss_grad(sa, params, da, d0, w):
+        (j, (per_term, fr)), g = jax.value_and_grad(loss, has_aux=True)(params, sa, da, d0, w)
+        return (j, per_term, fr), g
+
+    def replay(sa, da):
+        def one(q, v):
+            d = mjx.forward(sa.m, mjx.make_data(sa.m).replace(qpos=q, qvel=v))
+            out = frame_facts(lay, sa.m, d)
+            out.update(qpos=d.qpos, qvel=d.qvel, finite=jnp.all(jnp.isfinite(d.qpos)))
+            return out
+
+        return jax.lax.map(lambda qv: one(*qv), (da.qpos, da.qvel))
+
+    return Compiled(
+        x0=jax.jit(initial_data),
+        init_ff=jax.jit(lambda sa, da: inverse_dynamics_ff(lay, sa, da, dt_s)),
+        forward=jax.jit(frames_of),
+        loss_grad=jax.jit(loss_grad),
+        replay=jax.jit(replay),
+    )
+
+
+@dataclass
+class OptimResult:
+    """The outcome of R BPTT iterations."""
+
+    params: dict[str, Any]
+    frames: dict[str, Any]  # frames 0..H of the final parameters
+    history: list[dict[str, Any]] = field(default_factory=list)
+    skipped_updates: int = 0
+
+
+def finite_share(tree: Any) -> float:
+    """Share of finite entries over every leaf of a gradient pytree."""
+    leaves = [np.asarray(x) for x in jax.tree.leaves(tree)]
+    total = sum(x.size for x in leaves)
+    return float(sum(np.isfinite(x).sum() for x in leaves) / max(total, 1))
+
+
+def optimise(
+    fns: Compiled,
+    sa: SimArrays,
+    da: DraftArrays,
+    d0: Any,
+    params: dict[str, Any],
+    *,
+    iterations: int,
+    lr: float,
+    grad_clip: float,
+    weights: LossWeights,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> OptimResult:
+    """Alg. 2: R iterations of BPTT through the whole horizon with clip → AdamW.
+
+    Non-finite gradients (or loss) skip the update and are counted; every iteration records
+    J, the per-term sums and the share of finite gradient entries. One more evaluation after
+    the last update gives the final rollout (same compiled graph, gradient discarded).
+    """
+    opt = optax.chain(optax.clip_by_global_norm(grad_clip), optax.adamw(lr))
+    state = opt.init(params)
+    update = jax.jit(opt.update)
+    w = weights.as_array()
+    out = OptimResult(params=params, frames={})
+    for r in range(iterations + 1):
+        if should_stop is not None and should_stop():
+            from core.runner import Cancelled
+
+            raise Cancelled(f"stopped at iteration {r}")
+        (j, per_term, fr), g = fns.loss_grad(sa, params, da, d0, w)
+        share = finite_share(g)
+        j_f = float(j)
+        rec = {
+            "iteration": r,
+            "loss": j_f if math.isfinite(j_f) else None,
+            "terms": {k: float(v) for k, v in zip(TERMS, np.asarray(per_term), strict=True)},
+            "finite_grad_share": share,
+        }
+        out.frames = fr
+        out.params = params
+        if r == iterations:
+            out.history.append({**rec, "final": True})
+            break
+        if share < 1.0 or not math.isfinite(j_f):
+            out.skipped_updates += 1
+            rec["skipped"] = True
+        else:
+            upd, state = update(g, state, params)
+            params = optax.apply_updates(params, upd)
+        out.history.append(rec)
+        if progress is not None:
+            progress({"stage": "optimise", "iterations": iterations, **rec})
+    return out
+
+
+def zero_params(lay: Layout, horizon: int, dtype=jnp.float32) -> dict[str, Any]:
+    """τ̄_ff ≡ 0 (PD-only)."""
+    return {"tau_ff": jnp.zeros((horizon, lay.nu), dtype), "ctrl": None}
+
+
+def replay_torques(fns: Compiled, sa: SimArrays, da: DraftArrays) -> tuple[np.ndarray, ...]:
+    """Inverse-dynamics torques the kinematic replay implies (hinge N·m (H,29), root (H,6))."""
+    _, hinge, root = fns.init_ff(sa, da)
+    return np.asarray(hinge), np.asarray(root)
+
+
+__all__ = [
+    "METHODS",
+    "N_HINGE",
+    "Compiled",
+    "OptimResult",
+    "compile_fns",
+    "finite_share",
+    "optimise",
+    "replay_torques",
+    "zero_params",
+]

@@ -1,0 +1,131 @@
+"""One variant end to end: model, draft, execution by method, metrics (called by core.runner)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from core.execute.facts import result_arrays, rollout_facts
+from core.execute.losses import default_weights
+from core.metrics import compute_metrics
+from core.metrics.signals import positive_power_w
+
+
+def _notify(progress, msg: dict) -> None:
+    if progress is not None:
+        progress(msg)
+
+
+def _ergonomics(spec, sim, arrays: dict, events: dict) -> dict[str, Any]:
+    """core.ergonomics.score_rollout when it exists (another module), else an empty dict."""
+    try:
+        import core.ergonomics as ergo
+    except ImportError:
+        return {}
+    if not hasattr(ergo, "score_rollout"):
+        return {}
+    facts = ergo.SimFacts.from_sim(sim) if hasattr(ergo, "SimFacts") else sim
+    return dict(ergo.score_rollout(spec, facts, arrays, events))
+
+
+def _run_method(method, fns, sim, lay, sa, da, spec, progress, should_stop):
+    """(frames, tau (H, nu), power (H,), history, extra settings) for one method."""
+    from core.execute.engine import optimise, replay_torques, zero_params
+
+    ex = spec.execution
+    horizon = da.qpos.shape[0] - 1
+    if method == "draft-only":
+        frames = fns.replay(sa, da)
+        hinge, root = replay_torques(fns, sa, da)
+        qd = np.asarray(da.qvel)[1:, np.asarray(lay.hinge_dof_adr)]
+        tau = np.concatenate([hinge, root], axis=1)
+        return frames, tau, positive_power_w(hinge, qd), [], {"replay": "set q̂, q̂̇; mjx.forward"}
+    d0 = fns.x0(sa, da.qpos[0], da.qvel[0])
+    if method == "pd-only":
+        frames = fns.forward(sa, zero_params(lay, horizon), da, d0)
+        return frames, None, None, [], {}
+    units, _, _ = fns.init_ff(sa, da)
+    params = {"tau_ff": units, "ctrl": None}
+    _notify(progress, {"stage": "compile", "iteration": 0, "iterations": ex.iterations})
+    res = optimise(
+        fns, sa, da, d0, params,
+        iterations=ex.iterations, lr=ex.lr, grad_clip=ex.grad_clip, weights=default_weights(),
+        progress=progress, should_stop=should_stop,
+    )  # fmt: skip
+    extra = {
+        "skipped_updates": res.skipped_updates,
+        "finite_grad_share": [h["finite_grad_share"] for h in res.history],
+        "loss_weights": default_weights().__dict__,
+        "controller": "tau_ff + PD (PCRNN/BSNN/LagBioPN/LiMN not plugged in: Δτ≡0, α_d≡1)",
+    }
+    return res.frames, None, None, res.history, extra
+
+
+def execute(
+    spec: Any,
+    method: str,
+    compiled_for: Callable,
+    *,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> Any:
+    """Build, draft, execute with `method`, score; returns a core.runner.Result."""
+    from core.draft import make_draft
+    from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
+    from core.model import build
+    from core.runner import Infeasible, Result
+
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    sim = build(spec)
+    draft = make_draft(sim)
+    timings["build_draft_s"] = time.perf_counter() - t
+    if not draft.feasible:
+        raise Infeasible(draft.reason)
+    _notify(progress, {"stage": "draft", "iteration": 0, "iterations": spec.execution.iterations})
+    d_stand = stand_data(sim)
+    lay = make_layout(sim, d_stand)
+    sa = make_sim_arrays(sim, d_stand)
+    da = make_draft_arrays(sim, lay, draft)
+    horizon = da.qpos.shape[0] - 1
+    fns = compiled_for(lay, horizon, spec.execution.substeps, spec.execution.dt_s, method)
+    t = time.perf_counter()
+    frames, tau, power, history, extra = _run_method(
+        method, fns, sim, lay, sa, da, spec, progress, should_stop
+    )
+    timings["execute_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    frames = {k: np.asarray(v) for k, v in frames.items()}
+    if tau is None:
+        tau, power = frames["tau"][1:], frames["power_pos_w"][1:]
+    _notify(progress, {"stage": "metrics", "iteration": spec.execution.iterations})
+    facts = rollout_facts(sim, lay, draft, frames, tau=tau, power_pos_w=power)
+    metrics, events = compute_metrics(facts)
+    arrays = {**result_arrays(lay, frames, tau), **events}
+    ergo = _ergonomics(spec, sim, arrays, facts.events)
+    timings["metrics_s"] = time.perf_counter() - t
+    settings = {
+        "method": method,
+        "horizon": horizon,
+        "iterations": spec.execution.iterations if method not in ("draft-only", "pd-only") else 0,
+        "lr": spec.execution.lr,
+        "grad_clip": spec.execution.grad_clip,
+        "residual_bound_bw": spec.execution.residual_bound_bw,
+        "seed": spec.execution.seed,
+        "spec_hash": spec.content_hash(),
+        **dict(sim.settings),
+        **extra,
+        "timings_s": {k: round(v, 3) for k, v in timings.items()},
+    }
+    report = {
+        "feasible": bool(draft.feasible),
+        "reason": draft.reason,
+        "stage_names": list(draft.stage_names),
+        "stage_bounds_s": np.asarray(draft.stage_bounds_s).tolist(),
+        "events": facts.events,
+        "diagnostics": draft.diagnostics,
+    }
+    return Result(metrics, ergo, arrays, settings, report, history)

@@ -1,0 +1,165 @@
+"""The unrolled execution x_{k+1} = SimStep(x_k, τ_k) (paper Eq. 2, 4) as a checkpointed scan."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from core.execute.frames import frame_facts
+from core.execute.layout import N_HINGE, DraftArrays, Layout, SimArrays
+
+# controller(ctrl_params, ctrl_state, obs) -> (Δτ (nu,), α_d (29,), ctrl_state); None = Δτ ≡ 0,
+# α_d ≡ 1 (the PCRNN issue plugs its network in here).
+Controller = Callable[[Any, Any, dict[str, jax.Array]], tuple[jax.Array, jax.Array, Any]]
+
+
+def initial_data(sa: SimArrays, qpos: jax.Array, qvel: jax.Array) -> Any:
+    """x_0: MJX data at a draft frame, with positions/contacts computed (mjx.forward)."""
+    d = mjx.make_data(sa.m).replace(qpos=qpos, qvel=qvel)
+    return mjx.forward(sa.m, d)
+
+
+def _as_dtypes(new: Any, like: Any) -> Any:
+    """Cast a stepped Data to the carry's dtypes (x64 gives int32 vs int64 contact ids)."""
+    return jax.tree.map(lambda a, b: a.astype(b.dtype) if hasattr(b, "dtype") else a, new, like)
+
+
+def actuator_limit(sa: SimArrays) -> jax.Array:
+    """(nu,) |ctrl| limits: hinge strengths then the root-residual bound."""
+    return jnp.concatenate([sa.torque_limit, sa.residual_limit])
+
+
+def observation(lay: Layout, d: Any, draft_k: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """What a controller may see at step k: the state, the draft frame and its gates."""
+    hq = np.asarray(lay.hinge_qpos_adr)
+    hv = np.asarray(lay.hinge_dof_adr)
+    return {
+        "q": d.qpos[hq],
+        "qd": d.qvel[hv],
+        "q_hat": draft_k["q_hat"][hq],
+        "gates": draft_k["gates"],
+        "root": d.qpos[0:7],
+        "object": d.qpos[lay.object_qpos_adr : lay.object_qpos_adr + 7],
+    }
+
+
+def _quat_err_local(q: jax.Array, q_hat: jax.Array) -> jax.Array:
+    """Rotation vector (rad, in q's frame) taking orientation q to q_hat (wxyz)."""
+    w1, v1 = q[0], q[1:]
+    w2, v2 = q_hat[0], q_hat[1:]
+    # conj(q) ⊗ q_hat
+    w = w1 * w2 + jnp.dot(v1, v2)
+    v = w1 * v2 - w2 * v1 - jnp.cross(v1, v2)
+    return 2.0 * jnp.sign(w + 1e-12) * v
+
+
+def root_pd(sa: SimArrays, d: Any, root_hat: jax.Array) -> jax.Array:
+    """(6,) residual feedback on the root pose: world-frame force, body-frame moment."""
+    err = jnp.concatenate(
+        [root_hat[0:3] - d.qpos[0:3], _quat_err_local(d.qpos[3:7], root_hat[3:7])]
+    )
+    return sa.root_kp * err - sa.root_kd * d.qvel[0:6]
+
+
+def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps):
+    """S physics steps with PD re-evaluated each substep against the interpolated target.
+
+    q0, q1: (nq,) draft poses at k and k+1; hinges interpolate linearly, the root PD (inside
+    the residual, bounded) tracks q1's root."""
+    hq = np.asarray(lay.hinge_qpos_adr)
+    hv = np.asarray(lay.hinge_dof_adr)
+    limit = actuator_limit(sa)
+    tau_sum = jnp.zeros(lay.nu, d.qpos.dtype)
+    power = jnp.zeros((), d.qpos.dtype)
+    for s in range(substeps):
+        q_tgt = q0[hq] + (s / substeps) * (q1[hq] - q0[hq])
+        pd = alpha * sa.kp * (q_tgt - d.qpos[hq])  # damping −α_d·k_d·q̇ is implicit (dof_damping)
+        fb = jnp.concatenate([pd, root_pd(sa, d, q1[0:7])])
+        tau = jnp.clip(tau_ff + dtau + fb, -limit, limit)
+        d = _as_dtypes(mjx.step(m_k, d.replace(ctrl=tau)), d)
+        qd = d.qvel[hv]
+        joint_tau = tau[:N_HINGE] - alpha * sa.kd * qd
+        power = power + jnp.sum(jax.nn.relu(joint_tau * qd))
+        tau_sum = tau_sum + tau
+    return d, tau_sum / substeps, power / substeps
+
+
+def make_step(lay: Layout, substeps: int, controller: Controller | None) -> Callable:
+    """The scan body over one control step (checkpointed: only the carry is kept)."""
+    hv = np.asarray(lay.hinge_dof_adr)
+
+    def step(sa: SimArrays, ctrl_params: Any, carry, xs):
+        d, cstate = carry
+        tau_units, draft_k = xs
+        tau_ff = tau_units * actuator_limit(sa)
+        if controller is None:
+            dtau = jnp.zeros(lay.nu, d.qpos.dtype)
+            alpha = jnp.ones(N_HINGE, d.qpos.dtype)
+            m_k = sa.m
+        else:
+            dtau, alpha, cstate = controller(ctrl_params, cstate, observation(lay, d, draft_k))
+            m_k = sa.m.replace(dof_damping=sa.base_damping.at[hv].set(alpha * sa.kd))
+        d, tau, power = _substeps(
+            lay, sa, m_k, d, tau_ff, dtau, alpha, draft_k["q_hat"], draft_k["q_next"], substeps
+        )
+        out = frame_facts(lay, m_k, d)
+        out.update(qpos=d.qpos, qvel=d.qvel, tau=tau, power_pos_w=power)
+        out["finite"] = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        return (d, cstate), out
+
+    return step
+
+
+def draft_inputs(lay: Layout, da: DraftArrays) -> dict[str, jax.Array]:
+    """Per-step scan inputs from the draft: poses q̂ at k and k+1 (nq) and the gates χ_{k+1}."""
+    return {"q_hat": da.qpos[:-1], "q_next": da.qpos[1:], "gates": da.gates[1:]}
+
+
+def rollout(
+    lay: Layout,
+    sa: SimArrays,
+    params: dict[str, Any],
+    da: DraftArrays,
+    x0: tuple[Any, Any],
+    *,
+    substeps: int,
+    controller: Controller | None = None,
+) -> dict[str, jax.Array]:
+    """Execute H control steps of `substeps` physics steps each.
+
+    Args:
+      params: {"tau_ff": (H, nu) feed-forward in units of each actuator's limit,
+               "ctrl": controller parameters or None}.
+      x0: (MJX data at frame 0, controller state).
+
+    Returns:
+      Stacked per-step outputs (leading axis H, frames 1..H): frame_facts keys plus qpos, qvel,
+      tau (mean over substeps, N·m / N), power_pos_w, finite.
+    """
+    step = make_step(lay, substeps, controller)
+    body = jax.checkpoint(lambda c, xs: step(sa, params.get("ctrl"), c, xs))
+    _, traj = jax.lax.scan(body, x0, (params["tau_ff"], draft_inputs(lay, da)))
+    return traj
+
+
+def frame0(lay: Layout, sa: SimArrays, d0: Any) -> dict[str, jax.Array]:
+    """Frame-0 facts in the same layout as one rollout step (zero torque and power)."""
+    out = frame_facts(lay, sa.m, d0)
+    out.update(
+        qpos=d0.qpos,
+        qvel=d0.qvel,
+        tau=jnp.zeros(lay.nu, d0.qpos.dtype),
+        power_pos_w=jnp.zeros((), d0.qpos.dtype),
+        finite=jnp.all(jnp.isfinite(d0.qpos)),
+    )
+    return out
+
+
+def with_frame0(f0: dict[str, jax.Array], traj: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """Frames 0..H: frame-0 facts stacked in front of the rollout's H frames."""
+    return {k: jnp.concatenate([f0[k][None], v], axis=0) for k, v in traj.items()}
