@@ -46,6 +46,17 @@ fitted offline by `distill` and saved with `save_prior` (eqx.tree_serialise_leav
 versioned by format and spec hash). Its gate λ̃(z̃) is trained during execution
 (NetConfig.train_prior_gate), which is what L_λ regularises.
 
+Or through core.execute.rollout's controller protocol (obs dict -> Δτ (nu,), α_d (29,))::
+
+    from core.nets.adapter import execute_controller
+    fn, params0, state0 = execute_controller(ctrl, nu=35, scene_context=ctx, load_ratio=m/M)
+    # rollout(..., params={"tau_ff": ..., "ctrl": params0}, x0=(d0, state0), controller=fn);
+    # state.last (a StepOut) holds π, w, τ_bio, λ_bio of the step: copy it into the frame dict
+    # so they are stacked over H for J_base and `regularisers`. obs may add qd_hat, qdd_hat
+    # (draft hinge velocity/acceleration) and scene (per-trial context); see inputs_from_obs.
+    # With NetDims.n_prior_ctx = 5 the prior sees adapter.prior_context (gravity in the pelvis
+    # frame + palm gates × load ratio).
+
 Offline prior (before execution; host side)::
 
     q, qd, qdd, tau = teacher_from_rollout(q_hinge, qd_hinge, tau_hinge, dt_s)  # feasible run

@@ -38,6 +38,7 @@ from core.nets import (
     teacher_from_rollout,
     trainable_filter,
 )
+from core.nets.adapter import execute_controller, prior_context
 from core.nets.lagbiopn import christoffel_cqd
 
 DIMS = NetDims(n_q=5, n_act=5, n_gates=4, n_ctx=2, n_prior=3, n_prior_ctx=1)
@@ -519,3 +520,30 @@ def test_serialise_round_trip(tmp_path):
     ppath.with_suffix(".json").write_text(json.dumps({**header, "format_version": 99}))
     with pytest.raises(ValueError, match="format_version"):
         load_prior(ppath)
+
+
+def test_adapter_humanoid_shapes_and_prior_context():
+    # Pitch 90° about y: R_y = [[0,0,1],[0,1,0],[−1,0,0]], so R_yᵀ (0, 0, −1) = (1, 0, 0);
+    # palms gated (1, ½) with load ratio 0.2 -> (0.2, 0.1).
+    half = np.pi / 4
+    ctx = prior_context(jnp.array([np.cos(half), 0.0, np.sin(half), 0.0]),
+                        jnp.array([0.0, 0.0, 1.0, 0.5]), 0.2)  # fmt: skip
+    np.testing.assert_allclose(ctx, [1.0, 0.0, 0.0, 0.2, 0.1], atol=1e-6)
+
+    dims = NetDims(n_q=29, n_act=29, n_gates=4, n_ctx=4, n_prior=29, n_prior_ctx=5)
+    limits = np.full(29, 100.0)
+    make = eqx.filter_jit(lambda k: init(k, dims, NetConfig(width=16, depth=1),
+                                         torque_limit_nm=limits))  # fmt: skip
+    ctrl = _perturb(make(jax.random.PRNGKey(22)), 23, 0.3)
+    fn, params, state0 = execute_controller(ctrl, nu=35, scene_context=jnp.zeros(4))
+    rng = np.random.default_rng(24)
+    obs = {
+        k: _normal(rng, (n,))
+        for k, n in (("q", 29), ("qd", 29), ("q_hat", 29), ("gates", 4), ("root", 7), ("object", 7))
+    }
+    dtau, alpha, state1 = eqx.filter_jit(fn)(params, state0, obs)
+    assert dtau.shape == (35,) and alpha.shape == (29,) and state1.h.shape == (16,)
+    assert np.all(np.asarray(dtau[29:]) == 0)  # no PCRNN residual on the root's 6 dofs
+    np.testing.assert_allclose(dtau[:29], state1.last.delta_tau, atol=0)
+    assert np.all(np.abs(dtau[:29]) <= 0.1 * limits) and float(jnp.max(jnp.abs(dtau))) > 0
+    assert np.all(np.isfinite(state1.last.bio.tau_bio)) and state1.last.bio.tau_bio.shape == (29,)
