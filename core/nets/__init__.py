@@ -11,7 +11,10 @@ Build once per variant (host side)::
     from core.nets import Controller, NetConfig, NetDims, Switches, StepInputs
     sw = Switches.for_method(method)            # "exechoi" | "no-pcrnn" | ... (§3.2)
     # or Switches.from_spec(spec.execution.modules)
-    cfg = NetConfig(switches=sw, dt_s=spec.execution.dt_s)   # plus any tuned fields
+    w = (100.0, 10.0, 1000.0, 1.0, 0.1, 1.0)    # tuned constants w_⋆, order OMEGA
+    cfg = NetConfig(switches=sw, dt_s=spec.execution.dt_s, const_weights=w, w_tot=sum(w))
+    # -> BSNN starts exactly at these constants (and no-bsnn keeps them); terms outside Ω
+    #    (e.g. the root residual) keep their own fixed weight in the loop.
     dims = NetDims(n_q=29, n_act=29, n_gates=4, n_ctx=4, n_prior=29)
     ctrl = Controller.init(key, dims, cfg, torque_limit_nm=sim.torque_limit)  # ε_τ in N·m
     ctrl = ctrl.with_prior(load_prior(path, expected_spec_hash=spec.content_hash()))  # optional
