@@ -39,12 +39,9 @@ def service_with_runner_jobs(tmp_path_factory, small_spec_data: dict) -> Any:
         base_spec["execution"] = {
             **small_spec_data["execution"], "dt_s": 1 / 15, "horizon": 105, "iterations": 0,
         }  # fmt: skip
-        for height_m in (1.00, 1.20):
-            spec = {**base_spec, "name": f"platform {height_m:.2f} m"}
-            spec["scene"] = {
-                **spec["scene"],
-                "platform": {**spec["scene"]["platform"], "height_m": height_m},
-            }
+        for mass_kg in (10.0, 20.0):  # same shapes, so the second job reuses the compile
+            spec = {**base_spec, "name": f"box {mass_kg:.0f} kg"}
+            spec["object"] = {**spec["object"], "mass_kg": mass_kg}
             submit_job(base, ALICE_KEY, spec, method="draft-only")
         ids = run_queued_with_runner(app.state.svc.factory, 2)
         jobs = []
