@@ -166,9 +166,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     from service import viewer_routes  # planner_ui: /viewer, recordings, live job list
 
     app.include_router(viewer_routes.router)
-    from service import viewer_routes  # planner_ui: /viewer, recordings, live job list
-
-    app.include_router(viewer_routes.router)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     app.add_middleware(BodyLimit, max_bytes=settings.max_body_bytes)
     return app

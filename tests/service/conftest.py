@@ -6,6 +6,7 @@ import os
 import socket
 import uuid
 from collections.abc import AsyncIterator, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -42,17 +43,33 @@ def _admin_exec(sql: str) -> None:
         conn.execute(sql)
 
 
-@pytest.fixture(scope="session")
-def pg_database() -> Iterator[str]:
-    """A throwaway PostgreSQL database for this test run, dropped at the end."""
+@contextmanager
+def throwaway_pg() -> Iterator[str]:
+    """Create a uniquely named PostgreSQL database; drop it afterwards."""
     name = f"exechoi_test_{uuid.uuid4().hex[:10]}"
     try:
         _admin_exec(f'CREATE DATABASE "{name}"')
     except Exception as exc:  # the server is part of the test environment: fail loudly
         pytest.fail(f"PostgreSQL at 127.0.0.1:5432 not usable ({exc}); start it (see .ci/run)")
     url = PG_ADMIN_URL.rsplit("/", 1)[0] + f"/{name}"
-    yield url
-    _admin_exec(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+    try:
+        yield url
+    finally:
+        _admin_exec(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture(scope="session")
+def pg_database() -> Iterator[str]:
+    """A throwaway PostgreSQL database for this test run, dropped at the end."""
+    with throwaway_pg() as url:
+        yield url
+
+
+@pytest.fixture
+def fresh_pg_database() -> Iterator[str]:
+    """An empty throwaway PostgreSQL database for one test (migration tests)."""
+    with throwaway_pg() as url:
+        yield url
 
 
 @pytest.fixture(scope="session")

@@ -61,10 +61,11 @@ def test_sqlite_upgrade_downgrade(tmp_path: Path) -> None:
 
 
 @pytest.mark.postgres
-def test_postgres_upgrade_downgrade(pg_database: str) -> None:
-    # pg_database is a fresh throwaway database (dropped after the run)
-    _up_down_up(pg_database)
-    db.downgrade(pg_database, "base")
+def test_postgres_upgrade_downgrade(fresh_pg_database: str) -> None:
+    # a fresh throwaway database of its own (dropped after the test)
+    _up_down_up(fresh_pg_database)
+    db.downgrade(fresh_pg_database, "base")
+    assert _tables(fresh_pg_database) == set()
 
 
 def test_cli_db_upgrade_downgrade(tmp_path: Path) -> None:
