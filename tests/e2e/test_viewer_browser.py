@@ -1,5 +1,5 @@
 """The planner's UI in a real browser: front page (live job list, compare), the live 3D
-comparison of two finished jobs run by the real core.runner (draft-only, H = 105), a timeline
+comparison of two finished jobs run by the real core.runner (draft-only, H = 140), a timeline
 scrub, a non-blank screenshot, and the exported .viser recording in viser's static client.
 
 Skipped only when core.runner does not exist yet or Chromium/Playwright are not installed."""
@@ -34,10 +34,10 @@ def service_with_runner_jobs(tmp_path_factory, small_spec_data: dict) -> Any:
     tmp = tmp_path_factory.mktemp("e2e_viewer")
     with running_service(tmp) as (base, app):
         # The cheapest real run (as tests/service/test_e2e_runner.py): draft-only at the
-        # coarsest step; the drafter needs >= 6.7 s for this task, so H = 105 at dt = 1/15 s.
+        # coarsest step; the drafter needs >= 8.3 s for this task: H = 140 (9.3 s), dt = 1/15 s.
         base_spec = {**small_spec_data}
         base_spec["execution"] = {
-            **small_spec_data["execution"], "dt_s": 1 / 15, "horizon": 105, "iterations": 0,
+            **small_spec_data["execution"], "dt_s": 1 / 15, "horizon": 140, "iterations": 0,
         }  # fmt: skip
         for mass_kg in (10.0, 20.0):  # same shapes, so the second job reuses the compile
             spec = {**base_spec, "name": f"box {mass_kg:.0f} kg"}
