@@ -97,7 +97,7 @@ def optimise(
     iterations: int,
     lr: float,
     grad_clip: float,
-    weights: LossWeights,
+    weights: LossWeights | jax.Array,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> OptimResult:
@@ -110,7 +110,8 @@ def optimise(
     opt = optax.chain(optax.clip_by_global_norm(grad_clip), optax.adamw(lr))
     state = opt.init(params)
     update = jax.jit(opt.update)
-    w = weights.as_array()
+    # fixed weights (7,) now; BSNN's per-step schedule (H, 7) plugs in here
+    w = weights.as_array() if isinstance(weights, LossWeights) else jnp.asarray(weights)
     out = OptimResult(params=params, frames={})
     for r in range(iterations + 1):
         if should_stop is not None and should_stop():

@@ -76,8 +76,10 @@ def execute(
     from core.draft import make_draft
     from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
     from core.model import build
-    from core.runner import Infeasible, Result
+    from core.runner import Cancelled, Infeasible, Result
 
+    if should_stop is not None and should_stop():
+        raise Cancelled("stopped before drafting")
     timings: dict[str, float] = {}
     t = time.perf_counter()
     sim = build(spec)

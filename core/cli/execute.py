@@ -1,0 +1,78 @@
+"""`exechoi execute`: run one variant with a method and write result.json + rollout.npz."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from core.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE
+from core.cli.validate import load_or_exit
+from core.spec import SpecError
+
+err = Console(stderr=True, soft_wrap=True)
+METHOD_NAMES = ("draft-only", "pd-only", "exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
+
+
+def execute(
+    spec_path: Path = typer.Argument(..., metavar="SPEC", help="YAML or JSON variant spec"),
+    method: str = typer.Option("exechoi", "--method", help="|".join(METHOD_NAMES)),
+    out: Path = typer.Option(..., "--out", help="output directory for result.json, rollout.npz"),
+    iters: int | None = typer.Option(None, "--iters", help="gradient iterations R (0-500)"),
+    horizon: int | None = typer.Option(None, "--horizon", help="control steps H (4-3000)"),
+    seed: int | None = typer.Option(None, "--seed", help="PRNG seed (0..2^31-1)"),
+) -> None:
+    """Execute a variant physically (MJX) and score it."""
+    spec = load_or_exit(spec_path)
+    if method not in METHOD_NAMES:
+        err.print(f"--method: must be one of {', '.join(METHOD_NAMES)} (got {method!r})")
+        raise typer.Exit(EXIT_BAD_INPUT)
+    changes = {
+        k: v
+        for k, v in (("iterations", iters), ("horizon", horizon), ("seed", seed))
+        if v is not None
+    }
+    if changes:
+        try:
+            spec = spec.with_execution(**changes)
+        except (SpecError, ValueError) as exc:
+            from core.spec import format_errors
+
+            lines = format_errors(exc) if hasattr(exc, "errors") else str(exc).splitlines()
+            for line in lines:
+                err.print(f"{spec_path}: {line}", markup=False, highlight=False)
+            raise typer.Exit(EXIT_BAD_INPUT) from None
+    from core import runner
+
+    columns = (TextColumn("{task.description}"), BarColumn(), TextColumn("{task.fields[info]}"))
+    with Progress(*columns, TimeElapsedColumn(), console=err, transient=False) as bar:
+        total = max(spec.execution.iterations, 1)
+        task = bar.add_task(f"{method}: draft", total=total, info="")
+
+        def progress(msg: dict) -> None:
+            info = ""
+            if msg.get("loss") is not None:
+                info = f"J={msg['loss']:.4g} finite={msg.get('finite_grad_share', 1.0):.3f}"
+            done = msg.get("iteration", 0) + (1 if msg.get("stage") == "optimise" else 0)
+            bar.update(task, description=f"{method}: {msg['stage']}", completed=done, info=info)
+
+        try:
+            result = runner.run(spec, method, progress=progress)
+        except runner.Infeasible as exc:
+            err.print(f"{spec_path}: infeasible: {exc.reason}", markup=False, highlight=False)
+            raise typer.Exit(EXIT_INFEASIBLE) from None
+        bar.update(task, completed=total)
+    js, npz = result.save(out)
+    m = result.metrics
+    typer.echo(
+        f"{method}: success={m['phys/success']} failure={m['phys/failure_class']} "
+        f"pen={m['phys/penetration_max_cm']:.2f}cm slip={m['phys/slip_peak_cm_s']:.2f}cm/s "
+        f"work={m['phys/work_kj']:.3f}kJ residual_peak={m['phys/root_residual_peak_bw']:.3f}BW"
+    )
+    typer.echo(f"wrote {js} and {npz}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command(name="execute")(execute)

@@ -1,0 +1,212 @@
+"""Module B on real MJX physics: gradients through contacts, the optimiser, the baselines.
+
+All physics tests share one 24-step window of the nominal draft (grasp/lift: feet on the floor,
+palms on the box, box resting on the pick-up surface) so each graph compiles once per session.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+WINDOW = 24
+
+
+def _slice_draft(draft, k0: int, k1: int, **changes):
+    """Frames k0..k1 of a draft as a draft of its own (times restart at 0)."""
+    sl = slice(k0, k1 + 1)
+    dt = float(draft.t_s[1] - draft.t_s[0])
+    out = dataclasses.replace(
+        draft,
+        t_s=draft.t_s[sl] - draft.t_s[k0],
+        qpos=draft.qpos[sl].copy(),
+        qvel=draft.qvel[sl].copy(),
+        contacts=draft.contacts[sl],
+        gates=draft.gates[sl],
+        t_rel_pos=draft.t_rel_pos[sl],
+        t_rel_quat=draft.t_rel_quat[sl],
+        stage_bounds_s=np.array([0.0, (k1 - k0) * dt]),
+        events={},
+    )
+    return dataclasses.replace(out, **changes)
+
+
+@pytest.fixture(scope="module")
+def win(nominal_sim_draft):
+    """Everything for the grasp window: model arrays, compiled functions, x0, initial params."""
+    from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
+    from core.runner import compiled_for
+
+    sim, draft = nominal_sim_draft
+    assert draft.feasible, draft.reason
+    palms_on = np.flatnonzero(draft.contacts[:, 2:].min(axis=1) > 0.5)
+    k0 = int(palms_on[0]) + 2  # palms just closed on the box, box still on the pick-up
+    d = _slice_draft(draft, k0, k0 + WINDOW)
+    ds = stand_data(sim)
+    lay, sa = make_layout(sim, ds), make_sim_arrays(sim, ds)
+    da = make_draft_arrays(sim, lay, d)
+    ex = sim.spec.execution
+    fns = compiled_for(lay, WINDOW, ex.substeps, ex.dt_s, "exechoi")
+    d0 = fns.x0(sa, da.qpos[0], da.qvel[0])
+    units, _, _ = fns.init_ff(sa, da)
+    return {"sim": sim, "draft": d, "lay": lay, "sa": sa, "da": da, "fns": fns, "d0": d0,
+            "params": {"tau_ff": units, "ctrl": None}, "k0": k0}  # fmt: skip
+
+
+def _loss_grad(win, params=None, sa=None):
+    from core.execute.losses import default_weights
+
+    w = default_weights().as_array()
+    return win["fns"].loss_grad(sa or win["sa"], params or win["params"], win["da"], win["d0"], w)
+
+
+def _metrics(win, frames, draft=None):
+    from core.execute.facts import rollout_facts
+    from core.metrics import compute_metrics
+
+    fr = {k: np.asarray(v) for k, v in frames.items()}
+    facts = rollout_facts(
+        win["sim"], win["lay"], draft or win["draft"], fr,
+        tau=fr["tau"][1:], power_pos_w=fr["power_pos_w"][1:],
+    )  # fmt: skip
+    return compute_metrics(facts)[0]
+
+
+def test_window_is_contact_rich_and_gradient_is_finite(win):
+    from core.execute.engine import finite_share
+
+    (j, per_term, fr), g = _loss_grad(win)
+    lay = win["lay"]
+    dist = np.asarray(fr["contact_dist"])
+    # the box rests on the pick-up surface (the known MJX NaN source) and the palms touch it
+    assert dist[:, np.asarray(lay.object_support_slots)].min() < 0.002
+    assert np.asarray(fr["keypoint_gap"])[:, 2:].min() < 0.005
+    assert np.asarray(fr["keypoint_gap"])[:, :2].max() < 0.005  # both feet down throughout
+    assert np.isfinite(float(j)) and np.all(np.isfinite(np.asarray(per_term)))
+    assert finite_share(g) == 1.0
+    assert float(jnp.max(jnp.abs(g["tau_ff"]))) > 0.0
+
+
+def test_gradient_matches_central_differences(win):
+    # Entries (step k, actuator i) in limit units; ε = 1e-3 of the limit. float32 throughout:
+    # agreement within 15 % of the entry (or 2 % of the largest checked entry) is required.
+    (_, _, _), g = _loss_grad(win)
+    g = np.asarray(g["tau_ff"])
+    names = win["sim"].hinge_names
+    entries = [(2, names.index("l_hip_flex")), (4, names.index("r_knee_flex")),
+               (8, names.index("lumbar_flex")), (12, names.index("l_elbow_flex"))]  # fmt: skip
+    eps = 1e-3
+    base = win["params"]["tau_ff"]
+    fd = []
+    for k, i in entries:
+        jp = _loss_grad(win, {"tau_ff": base.at[k, i].add(eps), "ctrl": None})[0][0]
+        jm = _loss_grad(win, {"tau_ff": base.at[k, i].add(-eps), "ctrl": None})[0][0]
+        fd.append((float(jp) - float(jm)) / (2 * eps))
+    ad = np.array([g[k, i] for k, i in entries])
+    fd = np.array(fd)
+    scale = np.abs(ad).max()
+    assert scale > 0
+    np.testing.assert_allclose(ad, fd, rtol=0.15, atol=0.02 * scale)
+
+
+def test_optimiser_reduces_the_objective(win):
+    from core.execute.engine import optimise
+    from core.execute.losses import default_weights
+
+    ex = win["sim"].spec.execution
+    res = optimise(
+        win["fns"], win["sa"], win["da"], win["d0"], win["params"],
+        iterations=3, lr=ex.lr, grad_clip=ex.grad_clip, weights=default_weights(),
+    )  # fmt: skip
+    losses = [h["loss"] for h in res.history]
+    assert res.skipped_updates == 0
+    assert all(h["finite_grad_share"] == 1.0 for h in res.history)
+    assert losses[-1] < losses[0], losses
+    assert res.history[-1].get("final") and len(res.history) == 4
+
+
+def test_zero_pd_gains_make_the_humanoid_fall(win):
+    sa = win["sa"]
+    zero = dataclasses.replace(
+        sa,
+        kp=jnp.zeros_like(sa.kp),
+        kd=jnp.zeros_like(sa.kd),
+        root_kp=jnp.zeros_like(sa.root_kp),
+        root_kd=jnp.zeros_like(sa.root_kd),
+        m=sa.m.replace(dof_damping=jnp.zeros_like(sa.m.dof_damping)),
+    )
+    zero_ff = {"tau_ff": jnp.zeros_like(win["params"]["tau_ff"]), "ctrl": None}
+    (_, _, fr), _ = _loss_grad(win, zero_ff, zero)
+    m = _metrics(win, fr)
+    assert m["phys/failure_class"] == "humanoid_fall", m
+    # with the model's gains and the inverse-dynamics feed-forward it stands through the window
+    (_, _, fr), _ = _loss_grad(win)
+    m = _metrics(win, fr)
+    assert m["phys/failure_class"] != "humanoid_fall", m
+    assert m["phys/pelvis_drop_max_m"] < 0.1
+
+
+@pytest.fixture(scope="module")
+def replay(win):
+    return lambda d: win["fns"].replay(win["sa"], _arrays(win, d))
+
+
+def _arrays(win, d):
+    from core.execute.layout import make_draft_arrays
+
+    return make_draft_arrays(win["sim"], win["lay"], d)
+
+
+def test_draft_only_measures_a_box_held_3mm_inside_the_platform(win, replay):
+    # box (0.30 m high) centred 0.15 m - 3 mm above the 1.00 m platform top: 0.3 cm penetration
+    spec = win["sim"].spec
+    oa = win["lay"].object_qpos_adr
+    qpos = win["draft"].qpos.copy()
+    (x, y), top = spec.scene.platform.position_m, spec.scene.platform.height_m
+    qpos[:, oa : oa + 7] = [x, y, top + spec.object.size_m[2] / 2 - 0.003, 1, 0, 0, 0]
+    qvel = np.zeros_like(win["draft"].qvel)
+    contacts = win["draft"].contacts.copy()
+    contacts[:, 2:] = 0.0
+    d = _slice_draft(win["draft"], 0, WINDOW, qpos=qpos, qvel=qvel, contacts=contacts)
+    fr = {k: np.asarray(v) for k, v in replay(d).items()}
+    plat = [s for s in win["lay"].object_support_slots if s in _platform_slots(win)]
+    assert -fr["contact_dist"][:, plat].min() * 100 == pytest.approx(0.3, abs=0.01)
+
+
+def _platform_slots(win):
+    import mujoco
+
+    from core.execute.layout import stand_data
+
+    mj = win["sim"].mj_model
+    pl = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_GEOM, "platform")
+    geom = np.asarray(stand_data(win["sim"])._impl.contact.geom)
+    return {i for i, (a, b) in enumerate(geom) if pl in (a, b)}
+
+
+def test_draft_only_flags_a_draft_that_sinks_the_box(win, replay):
+    from core.execute.engine import replay_torques
+    from core.metrics.signals import positive_power_w
+
+    oa = win["lay"].object_qpos_adr
+    qpos = win["draft"].qpos.copy()
+    qpos[:, oa + 2] -= 0.04  # the draft sinks the box 4 cm into the pick-up surface
+    d = _slice_draft(win["draft"], 0, WINDOW, qpos=qpos)
+    frames = replay(d)
+    hinge, root = replay_torques(win["fns"], win["sa"], _arrays(win, d))
+    qd = d.qvel[1:, np.asarray(win["lay"].hinge_dof_adr)]
+    from core.execute.facts import rollout_facts
+    from core.metrics import compute_metrics
+
+    facts = rollout_facts(
+        win["sim"], win["lay"], d, {k: np.asarray(v) for k, v in frames.items()},
+        tau=np.concatenate([hinge, root], 1), power_pos_w=positive_power_w(hinge, qd),
+    )  # fmt: skip
+    m = compute_metrics(facts)[0]
+    assert m["phys/failure_class"] == "constraint_violation", m
+    assert m["phys/penetration_max_cm"] > 3.0
+    assert np.all(np.isfinite(jax.tree.leaves(frames)[0]))

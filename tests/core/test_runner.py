@@ -1,0 +1,110 @@
+"""core.runner: the one entry point (real model, real draft, real MJX) and the execute CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def nominal_spec(nominal_path):
+    from core.spec import load_spec
+
+    return load_spec(nominal_path)
+
+
+@pytest.fixture(scope="module")
+def draft_only(nominal_spec):
+    from core import runner
+
+    seen: list[dict] = []
+    return runner.run(nominal_spec, "draft-only", progress=seen.append), seen
+
+
+def test_runner_import_is_light():
+    code = (
+        "import sys, core.runner; assert 'jax' not in sys.modules and 'mujoco' not in sys.modules"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_draft_only_result_is_complete_and_json_safe(draft_only, nominal_spec, tmp_path):
+    res, seen = draft_only
+    h = nominal_spec.execution.horizon
+    assert [m["stage"] for m in seen] == ["draft", "metrics"]
+    assert res.arrays["qpos"].shape == (h + 1, 43) and res.arrays["tau"].shape == (h, 35)
+    assert res.arrays["object_pose"].shape == (h + 1, 7)
+    assert res.arrays["keypoint_pos"].shape == (h + 1, 4, 3)
+    assert res.arrays["event/stance_slip_cm_s"].shape == (31,)
+    m = res.metrics
+    for key in ("phys/success", "phys/failure_class", "phys/penetration_max_cm",
+                "phys/slip_peak_cm_s", "phys/work_kj", "phys/root_residual_peak_bw",
+                "phys/root_residual_mean_bw"):  # fmt: skip
+        assert key in m
+    assert m["phys/work_kj"] > 0.0  # inverse-dynamics work of lifting 15 kg is positive
+    s = res.settings
+    for key in ("solref", "solimp", "dt_s", "substeps", "solver", "packages", "method"):
+        assert key in s
+    assert s["packages"]["mujoco-mjx"] == "3.17.0"
+    doc = json.loads(json.dumps(res.to_json(), allow_nan=False))
+    assert doc["metrics"]["phys/failure_class"] == m["phys/failure_class"]
+    js, npz = res.save(tmp_path / "out")
+    assert json.loads(js.read_text())["settings"]["method"] == "draft-only"
+    with np.load(npz) as z:
+        np.testing.assert_array_equal(z["qpos"], res.arrays["qpos"])
+
+
+def test_nan_metric_is_reported_as_diverged():
+    from core.runner import Result
+
+    res = Result({"phys/success": True, "phys/failure_class": "none", "phys/work_kj": float("nan")},
+                 {}, {}, {"x": float("inf")}, {})  # fmt: skip
+    doc = res.to_json()
+    json.dumps(doc, allow_nan=False)
+    assert doc["metrics"]["phys/failure_class"] == "diverged"
+    assert doc["metrics"]["phys/success"] is False and doc["settings"]["x"] is None
+
+
+def test_unknown_method_names_the_allowed_ones(nominal_spec):
+    from core import runner
+
+    with pytest.raises(ValueError, match="method: must be one of draft-only, pd-only, exechoi"):
+        runner.run(nominal_spec, "magic")
+
+
+def test_should_stop_cancels(nominal_spec):
+    from core import runner
+
+    with pytest.raises(runner.Cancelled, match="before drafting"):
+        runner.run(nominal_spec, "exechoi", should_stop=lambda: True)
+    calls = []  # False at the start, True when the optimiser asks before iteration 0
+
+    def stop() -> bool:
+        calls.append(1)
+        return len(calls) > 1
+
+    with pytest.raises(runner.Cancelled, match="iteration 0"):
+        runner.run(nominal_spec.with_execution(iterations=1), "exechoi", should_stop=stop)
+
+
+def test_cli_execute_writes_result_and_rollout(nominal_path, tmp_path, draft_only):
+    from typer.testing import CliRunner
+
+    from core.cli import _register_all, app
+
+    _register_all()
+    out = tmp_path / "cli"
+    r = CliRunner().invoke(app, ["execute", str(nominal_path), "--method", "draft-only",
+                                 "--out", str(out)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert (out / "result.json").is_file() and (out / "rollout.npz").is_file()
+    bad = CliRunner().invoke(app, ["execute", str(nominal_path), "--method", "nope",
+                                   "--out", str(out)])  # fmt: skip
+    assert bad.exit_code == 2 and "--method: must be one of" in bad.output
+    bad = CliRunner().invoke(app, ["execute", str(nominal_path), "--iters", "9999",
+                                   "--out", str(out)])  # fmt: skip
+    assert bad.exit_code == 2 and "execution.iterations" in bad.output
