@@ -21,6 +21,7 @@ from tests.service.gen_client import generate_client
 from tests.service.serve_proc import serve
 
 pytestmark = [pytest.mark.timeout(600), pytest.mark.slow]
+HORIZON = 150
 
 
 def _runner_missing() -> bool:
@@ -69,10 +70,11 @@ def test_tiny_real_job_submit_progress_result(
     create_job = importlib.import_module(f"{pkg.__name__}.api.jobs.create_job")
     get_job_result = importlib.import_module(f"{pkg.__name__}.api.results.get_job_result")
     client = pkg.AuthenticatedClient(base_url=base, token=ALICE_KEY, timeout=httpx.Timeout(60))
-    # The cheapest real run: draft-only at the coarsest step. The drafter needs >= 6.7 s for
-    # the nominal task (it refuses H = 24 at 1/30 s as too short), so H = 105 at dt 1/15 s = 7 s.
+    # The cheapest real run: draft-only at the coarsest step. The drafter refuses the shared
+    # H = 24 at 1/30 s (0.8 s) as too short for the nominal task (it asked for >= 8.3 s when
+    # this was written), so H = 150 at dt 1/15 s = 10 s.
     spec = json.loads(json.dumps(small_spec_data))
-    spec["execution"].update({"dt_s": 1 / 15, "horizon": 105, "iterations": 0})
+    spec["execution"].update({"dt_s": 1 / 15, "horizon": HORIZON, "iterations": 0})
     body = models.JobCreate.from_dict({"kind": "execute", "method": "draft-only", "spec": spec})
     created = create_job.sync(client=client, body=body)
     events = _stream_until_done(base, str(created.id))
@@ -90,7 +92,7 @@ def test_tiny_real_job_submit_progress_result(
     assert {"result.json", "rollout.npz"} <= names
     raw = httpx.get(f"{base}/v1/jobs/{created.id}/trajectory?format=npz", headers=auth())
     with np.load(io.BytesIO(raw.content)) as z:
-        # H = 105 control steps -> 106 frames of nq = 43 (INTERFACES.md)
-        assert z["qpos"].shape == (106, 43) and np.isfinite(z["qpos"]).all()
+        # H control steps -> H + 1 frames of nq = 43 (INTERFACES.md)
+        assert z["qpos"].shape == (HORIZON + 1, 43) and np.isfinite(z["qpos"]).all()
     report = httpx.get(f"{base}/v1/jobs/{created.id}/report", headers=auth())
     assert report.status_code == 200 and "phys/success" in report.text
