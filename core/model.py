@@ -10,8 +10,10 @@ import numpy as np
 from mujoco import mjx
 
 from core import mjx_patches
-from core.body.humanoid import ARMATURE_KGM2, add_humanoid
+from core.body.gains import joint_effective_inertia, pd_gains
+from core.body.humanoid import ANKLE_ARMATURE_KGM2_PER_KG, ARMATURE_KGM2, add_humanoid
 from core.body.joints import HINGE_NAMES, LUMBAR_NAMES, torque_limits_nm
+from core.body.stance import stand_qpos
 from core.scene.checks import check_buildable
 from core.scene.errors import BuildError
 from core.scene.scene import add_contact_pairs, add_scene, contact_pairs
@@ -24,8 +26,10 @@ RESIDUAL_NAMES: tuple[str, ...] = ("res_fx", "res_fy", "res_fz", "res_mx", "res_
 GRAVITY_M_S2 = 9.81
 SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)  # MuJoCo's default impedance curve
 BASE_TIMECONST_S = 0.02  # MuJoCo's default contact time constant, raised to 2 * timestep
-PD_HOLD_RAD = 0.25  # kp = torque limit / PD_HOLD_RAD (full torque at 0.25 rad error)
-PD_DAMPING_RATIO = 1.0  # kd >= critical damping of the joint's own effective inertia ...
+PD_HOLD_RAD = 0.1  # kp = torque limit / PD_HOLD_RAD (full torque at 0.1 rad error); at 0.25
+# the ankles (kp ~ 9.6 N m/rad per kg) were weaker than the toppling stiffness m g h_com of a
+# 95th-percentile man (h_com ~ 1.03 m) and the PD pose hold fell
+PD_DAMPING_RATIO = 0.3  # kd >= 2 zeta sqrt(kp I_eff) (I_eff: larger of the two sides) ...
 PD_KP_H_OVER_KD = 1.0  # ... and kd >= kp * timestep / 1.0: with kd integrated implicitly, the
 # explicit spring is then stable even for light joints (first-order limit kp * h / kd < 2)
 
@@ -118,30 +122,21 @@ STAND_SINK_M = 0.002  # start the soles and the box this deep in their supports:
 # and MJX then see the resting contacts from the first step (at exactly 0 m they disagree)
 
 
-def _stand_pose(m: mujoco.MjModel, spec: VariantSpec, pelvis_z: float, obj_adr: int):
-    q = m.qpos0.copy()
-    q[0:3] = (0.0, 0.0, pelvis_z - STAND_SINK_M)
-    q[3:7] = (1.0, 0.0, 0.0, 0.0)
+def _stand_pose(m: mujoco.MjModel, spec: VariantSpec, obj_adr: int):
+    q, lean_rad = stand_qpos(m, m.qpos0.copy(), STAND_SINK_M)
     (x, y), h = spec.scene.pickup.position_m, spec.scene.pickup.height_m
     q[obj_adr : obj_adr + 3] = (x, y, h + spec.object.size_m[2] / 2 - STAND_SINK_M / 4)
     q[obj_adr + 3 : obj_adr + 7] = (1.0, 0.0, 0.0, 0.0)
-    return q
+    return q, lean_rad
 
 
-def _pd_gains(m, qpos, dof_adr, torque_limit, timestep_s):
-    """kp from strength; kd critical for the joint's effective inertia (diagonal of M at the
-    stand pose) or larger where needed to keep the explicit spring stable at this timestep."""
-    d = mujoco.MjData(m)
-    d.qpos[:] = qpos
-    mujoco.mj_forward(m, d)
-    full = np.zeros((m.nv, m.nv))
-    mujoco.mj_fullM(m, d, full)
-    inertia = np.diag(full)[dof_adr]
-    kp = torque_limit / PD_HOLD_RAD
-    kd = np.maximum(
-        2.0 * PD_DAMPING_RATIO * np.sqrt(kp * inertia), kp * timestep_s / PD_KP_H_OVER_KD
+def _pd_gains(m, qpos, torque_limit, timestep_s):
+    """kp from strength; kd from the joint's effective inertia (see core.body.gains)."""
+    joint_ids = [m.joint(n).id for n in HINGE_NAMES]
+    inertia = joint_effective_inertia(m, qpos, joint_ids, m.body("pelvis").id)
+    return pd_gains(
+        torque_limit, inertia, timestep_s, PD_HOLD_RAD, PD_DAMPING_RATIO, PD_KP_H_OVER_KD
     )
-    return kp, kd, inertia
 
 
 def _put_model(m: mujoco.MjModel) -> mjx.Model:
@@ -186,8 +181,8 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
     hinge_dof_adr = m.jnt_dofadr[hinge_ids].astype(int)
     obj_j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "object_root")
     obj_qadr, obj_dadr = int(m.jnt_qposadr[obj_j]), int(m.jnt_dofadr[obj_j])
-    qpos_stand = _stand_pose(m, spec, info.pelvis_height_m, obj_qadr)
-    kp, kd, _ = _pd_gains(m, qpos_stand, hinge_dof_adr, torque_limit, timestep_s)
+    qpos_stand, lean_rad = _stand_pose(m, spec, obj_qadr)
+    kp, kd = _pd_gains(m, qpos_stand, torque_limit, timestep_s)
     m.dof_damping[hinge_dof_adr] = kd
     site_ids = _names(m, mujoco.mjtObj.mjOBJ_SITE, m.nsite)
     settings = {
@@ -205,6 +200,8 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         "impratio": float(m.opt.impratio),
         "friction": {f"{p.geom1}/{p.geom2}": p.friction for p in pairs},
         "armature_kgm2": ARMATURE_KGM2,
+        "ankle_armature_kgm2": ANKLE_ARMATURE_KGM2_PER_KG * mass_kg,
+        "stand_lean_deg": round(float(np.degrees(lean_rad)), 3),
         "pd": {"hold_rad": PD_HOLD_RAD, "zeta": PD_DAMPING_RATIO, "kp_h_over_kd": PD_KP_H_OVER_KD},
         "mjx_patches": ["closest_segment_point_plane_guard", "solver_fixed_scan"],
         "mujoco": mujoco.__version__,

@@ -13,6 +13,14 @@ from core.body.joints import HINGES
 SOLE_SPHERE_R_M = 0.01  # radius of the 4 sole contact spheres per foot
 SOLE_GEOMS = tuple(f"{p}_sole{k}_geom" for p in "lr" for k in range(4))
 ARMATURE_KGM2 = 0.01  # added rotor-like inertia on every hinge: keeps light joints stable
+# Ankle armature per kg of body mass. The foot is a ~1 kg body: in MuJoCo's soft contact model
+# a contact's regularisation scales with its constraint-space inverse inertia, so the toe
+# contacts (long lever about the ankle) came out far softer than the heel ones; the centre of
+# pressure stayed under the heel and even a rigidly held body toppled forward in 1-2 s at
+# h = 1/60 s (measured; fine at 1/240 s). 0.004 kg m^2/kg (0.35 kg m^2 at 86 kg) let
+# 5th-95th percentile bodies stand 10 s under a plain PD pose hold; it costs ~6 N m at a foot
+# swing acceleration of 1000 deg/s^2.
+ANKLE_ARMATURE_KGM2_PER_KG = 0.004
 _Q_DOWN = (0.0, 1.0, 0.0, 0.0)  # site frame with z pointing down (sole normal)
 _S45 = float(np.sqrt(0.5))
 
@@ -44,23 +52,24 @@ def _box(body, name: str, pos, half) -> mujoco.MjsGeom:
     return body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_BOX, pos=pos, size=half)
 
 
-def _hinges_for(body, body_name: str) -> None:
+def _hinges_for(body, body_name: str, mass_kg: float = 0.0) -> None:
     for h in HINGES:
         if h.body == body_name:
+            ankle = "_ankle_" in h.name
             body.add_joint(
                 name=h.name,
                 type=mujoco.mjtJoint.mjJNT_HINGE,
                 axis=np.array(h.axis, float),
                 range=np.asarray(h.range_deg, float),  # MjSpec reads degrees (compiler.degree)
                 limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                armature=ARMATURE_KGM2,
+                armature=ANKLE_ARMATURE_KGM2_PER_KG * mass_kg if ankle else ARMATURE_KGM2,
             )
 
 
-def _seg_body(parent, name: str, pos, seg: deleva.Segment, com_z: float, length_m=None):
+def _seg_body(parent, name: str, pos, seg: deleva.Segment, com_z: float):
     """A child body whose CoM lies on its long (z) axis at com_z (body frame)."""
     b = parent.add_body(name=name, pos=np.asarray(pos, float))
-    _inertial(b, seg.mass_kg, (0.0, 0.0, com_z), seg.diag_inertia(length_m))
+    _inertial(b, seg.mass_kg, (0.0, 0.0, com_z), seg.diag_inertia())
     _hinges_for(b, name)
     return b
 
@@ -80,7 +89,15 @@ def _arm(torso, side: str, sg: dict[str, deleva.Segment], s: float, shoulder_pos
     b.add_site(name=f"{side}_palm", pos=(0, -sign * half[1], -half[2]), quat=q)
 
 
-def _leg(pelvis, side: str, sg: dict[str, deleva.Segment], s: float, hip_pos, ankle_h: float):
+def _leg(
+    pelvis,
+    side: str,
+    sg: dict[str, deleva.Segment],
+    s: float,
+    hip_pos,
+    ankle_h: float,
+    body_mass_kg: float,
+):
     th, sh, ft = sg["thigh"], sg["shank"], sg["foot"]
     b = _seg_body(pelvis, f"{side}_thigh", hip_pos, th, -th.com_frac * th.length_m)
     _capsule(b, f"{side}_thigh_geom", (0, 0, -0.03 * s), (0, 0, -th.length_m), 0.062 * s)
@@ -93,7 +110,7 @@ def _leg(pelvis, side: str, sg: dict[str, deleva.Segment], s: float, hip_pos, an
     i_sag, i_trans, i_long = ft.diag_inertia()
     # the foot's long axis is x: its longitudinal moment is about x, sagittal about z
     _inertial(foot, ft.mass_kg, com, (i_long, i_trans, i_sag))
-    _hinges_for(foot, f"{side}_foot")
+    _hinges_for(foot, f"{side}_foot", body_mass_kg)
     hz = 0.4 * ankle_h
     _box(
         foot,
@@ -162,7 +179,7 @@ def add_humanoid(spec: mujoco.MjSpec, stature_m: float, mass_kg: float, sex: str
     for side, sign in (("l", 1.0), ("r", -1.0)):
         _arm(torso, side, sg, s, (0, sign * 0.18 * s, shoulder_z))
     for side, sign in (("l", 1.0), ("r", -1.0)):
-        _leg(pelvis, side, sg, s, (0, sign * hip_y, 0), ankle_h)
+        _leg(pelvis, side, sg, s, (0, sign * hip_y, 0), ankle_h, mass_kg)
     masses = {"pelvis": lt.mass_kg, "torso": torso_mass, "head": hd.mass_kg}
     for side in ("l", "r"):
         for seg, body in (("upper_arm", "upper_arm"), ("forearm", "forearm"), ("hand", "hand")):

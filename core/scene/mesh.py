@@ -13,6 +13,18 @@ MAX_PIECES = 16  # convex pieces per mesh obstacle (MJX cost grows with every me
 MAX_PIECE_VERTS = 64  # MJX convex meshes should stay small
 
 
+def _fewer_vertices(hull: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Hull of a vertex subsample (farthest-point order) when a hull has too many vertices;
+    MJX collides convex meshes by their vertices, and its cost grows with their number."""
+    v = np.asarray(hull.vertices)
+    keep = [int(np.argmax(np.linalg.norm(v - v.mean(0), axis=1)))]
+    dist = np.linalg.norm(v - v[keep[0]], axis=1)
+    while len(keep) < MAX_PIECE_VERTS:
+        keep.append(int(np.argmax(dist)))
+        dist = np.minimum(dist, np.linalg.norm(v - v[keep[-1]], axis=1))
+    return trimesh.Trimesh(v[keep]).convex_hull
+
+
 def resolve_mesh_path(mesh: str, base_dir: str | Path) -> Path:
     p = Path(mesh)
     return p if p.is_absolute() else Path(base_dir) / p
@@ -42,8 +54,7 @@ def convex_pieces(path: Path, scale: float, field: str) -> list[tuple[np.ndarray
         if hull.volume <= 1e-9:
             continue
         if len(hull.vertices) > MAX_PIECE_VERTS:
-            hull = hull.simplify_quadric_decimation(face_count=2 * MAX_PIECE_VERTS - 4)
-            hull = hull.convex_hull
+            hull = _fewer_vertices(hull)
         pieces.append((np.asarray(hull.vertices, float), np.asarray(hull.faces, np.int32)))
     if not pieces:
         raise BuildError([f"{field}: mesh {path} has no convex part with volume"])

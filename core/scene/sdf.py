@@ -128,3 +128,41 @@ def convex_halfspaces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarr
     normals = np.asarray(hull.face_normals)
     offsets = np.einsum("ij,ij->i", normals, hull.vertices[hull.faces[:, 0]])
     return normals, offsets
+
+
+@dataclass(frozen=True)
+class CapsuleTable:
+    """The humanoid's capsule geoms (ids into geom_xpos/geom_xmat) for clearance terms."""
+
+    names: tuple[str, ...]
+    geom_ids: np.ndarray  # (C,)
+    radius: np.ndarray  # (C,)
+    half_length: np.ndarray  # (C,)
+
+
+def capsule_table(mj_model, exclude: tuple[str, ...] = ()) -> CapsuleTable:
+    """Every capsule geom whose name ends with `_geom` (the humanoid's), minus `exclude`."""
+    import mujoco
+
+    ids = [
+        i
+        for i in range(mj_model.ngeom)
+        if mj_model.geom_type[i] == mujoco.mjtGeom.mjGEOM_CAPSULE
+        and (mj_model.geom(i).name or "").endswith("_geom")
+        and mj_model.geom(i).name not in exclude
+    ]
+    return CapsuleTable(
+        tuple(mj_model.geom(i).name for i in ids),
+        np.array(ids, int),
+        np.array([mj_model.geom_size[i][0] for i in ids]),
+        np.array([mj_model.geom_size[i][1] for i in ids]),
+    )
+
+
+def body_clearance(table: CapsuleTable, boxes: SceneBoxes, geom_xpos, geom_xmat):
+    """(C, K) signed distances of the body capsules to the scene boxes, from MJX or MuJoCo
+    data's geom_xpos (ngeom, 3) and geom_xmat (ngeom, 9 or 3x3)."""
+    xpos = jnp.asarray(geom_xpos)[table.geom_ids]
+    xmat = jnp.asarray(geom_xmat).reshape(-1, 9)[table.geom_ids]
+    a, b = jax.vmap(capsule_endpoints)(xpos, xmat, jnp.asarray(table.half_length))
+    return capsules_to_boxes_sdf(a, b, jnp.asarray(table.radius), boxes)

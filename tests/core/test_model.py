@@ -295,3 +295,28 @@ def test_variants_share_one_compiled_graph(sim_small, small_spec_data):
     for sim in (sim_small, other):
         kin(sim.mjx_model, mjx.make_data(sim.mjx_model))
     assert kin._cache_size() == 1
+
+
+@pytest.mark.parametrize(
+    "worker",
+    [
+        {"sex": "female", "percentile": 5},
+        {"sex": "male", "percentile": 50},
+        {"sex": "male", "percentile": 95},
+    ],
+)
+def test_pd_pose_hold_stands_without_residual(small_spec_data, worker):
+    # the returned kp (with kd in dof_damping) must hold the stand pose of a free humanoid for
+    # 10 s in MuJoCo C with torques clipped to the strength limits and zero root residual
+    # (measured before the ankle armature: every size toppled within 1.5-3.5 s)
+    sim = build(parse_spec({**small_spec_data, "worker": worker}))
+    m = sim.mj_model
+    d = _stand_data(sim)
+    q_ref = sim.qpos_stand[sim.hinge_qpos_adr]
+    for _ in range(round(10.0 / m.opt.timestep)):
+        tau = sim.kp * (q_ref - d.qpos[sim.hinge_qpos_adr])
+        d.ctrl[:29] = np.clip(tau, -sim.torque_limit, sim.torque_limit)
+        mujoco.mj_step(m, d)
+    assert np.isfinite(d.qpos).all()
+    assert d.qpos[2] == pytest.approx(sim.qpos_stand[2], abs=0.02)
+    assert np.abs(d.qpos[sim.hinge_qpos_adr] - q_ref).max() < 0.05

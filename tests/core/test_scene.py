@@ -115,3 +115,32 @@ def test_convex_sdf_matches_trimesh_outside_faces():
     exact = sdf.mesh_signed_distance(pts, box)
     np.testing.assert_allclose(ours, exact, atol=1e-6)  # 0.7, 0.4, -0.2 by hand
     np.testing.assert_allclose(exact, [0.7, 0.4, -0.2], atol=1e-6)
+
+
+def test_body_clearance_at_stand_and_inside_an_obstacle(sim_small):
+    m = sim_small.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = sim_small.qpos_stand
+    mujoco.mj_forward(m, d)
+    table = sdf.capsule_table(m)
+    assert "pelvis_geom" in table.names and "l_shank_geom" in table.names
+    boxes = sdf.scene_boxes(m, ("pickup", "platform"))
+    dist = np.asarray(sdf.body_clearance(table, boxes, d.geom_xpos, d.geom_xmat))
+    assert dist.shape == (len(table.names), 2)
+    # standing at the origin: the pickup's near face is at x = 0.35 m, nothing touches it
+    assert dist.min() > 0.05
+    # shank vs pickup against dense sampling in numpy (pickup: x 0.35..0.85, |y| <= 0.3,
+    # z 0..0.40; an axis-aligned box, so the distance is the norm of the clipped offset)
+    i = table.names.index("l_shank_geom")
+    gid = table.geom_ids[i]
+    axis = d.geom_xmat[gid].reshape(3, 3)[:, 2]
+    ts = np.linspace(-1.0, 1.0, 20001)[:, None]
+    pts = d.geom_xpos[gid] + ts * table.half_length[i] * axis
+    lo, hi = np.array([0.35, -0.3, 0.0]), np.array([0.85, 0.3, 0.40])
+    ref = np.linalg.norm(np.maximum(np.maximum(lo - pts, pts - hi), 0.0), axis=1).min()
+    assert dist[i, 0] == pytest.approx(ref - table.radius[i], abs=1e-4)
+    # the same shank moved 0.4 m forward sits 0.05 m inside the pickup (0.40 m tall)
+    xpos = d.geom_xpos.copy()
+    xpos[table.geom_ids[i], 0] += 0.4
+    dist2 = np.asarray(sdf.body_clearance(table, boxes, xpos, d.geom_xmat))
+    assert dist2[i, 0] < 0
