@@ -96,3 +96,42 @@ def test_tiny_real_job_submit_progress_result(
         assert z["qpos"].shape == (HORIZON + 1, 43) and np.isfinite(z["qpos"]).all()
     report = httpx.get(f"{base}/v1/jobs/{created.id}/report", headers=auth())
     assert report.status_code == 200 and "phys/success" in report.text
+
+
+def test_job_timeout_fails_loudly_and_ends_the_worker(tmp_path: Path, small_spec_data) -> None:
+    """A real run longer than EXECHOI_JOB_TIMEOUT_S: the job fails as `timeout` and the
+    worker process exits with code 70 (serve's supervisor would restart it)."""
+    import os
+    import subprocess
+    import sys
+    import uuid
+
+    from service import db
+    from service.models import Job
+    from tests.service.helpers import enqueue
+
+    if _runner_missing():
+        pytest.skip("core.runner does not exist yet (written in parallel)")
+    url = f"sqlite:///{tmp_path / 'timeout.db'}"
+    db.upgrade(url)
+    engine = db.make_engine(url)
+    factory = db.session_factory(engine)
+    spec = json.loads(json.dumps(small_spec_data))
+    spec["execution"].update({"dt_s": 1 / 15, "horizon": HORIZON, "iterations": 0})
+    (jid,) = enqueue(factory, spec)
+    # build + draft alone take > 10 s here; the timeout is checked at each lease beat (1 s)
+    env = {**os.environ, "EXECHOI_JOB_TIMEOUT_S": "3", "EXECHOI_LEASE_S": "3"}
+    proc = subprocess.run(
+        [sys.executable, "-c", "from core.cli import main; main()", "worker", "--db", url],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).resolve().parents[2],
+    )
+    assert proc.returncode == 70, proc.stdout[-2000:] + proc.stderr[-2000:]
+    with factory() as s:
+        job = s.get(Job, uuid.UUID(jid))
+    engine.dispose()
+    assert job.status == "failed" and job.failure_class == "timeout"
+    assert "job timeout of 3 s" in job.error
