@@ -62,8 +62,10 @@ def _clearance(sim, draft) -> dict:
     }
 
 
-def _box_sdf(p: np.ndarray, c: np.ndarray, half: np.ndarray) -> np.ndarray:
-    q = np.abs(p - c) - half
+def _box_sdf(p: np.ndarray, c: np.ndarray, rot: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Signed distance of points p (K, P, 3) to boxes (centre (K, 3), rotation (K, 3, 3))."""
+    local = np.einsum("kji,kpj->kpi", rot, p - c[:, None, :])
+    q = np.abs(local) - half
     return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
 
 
@@ -84,7 +86,10 @@ def diagnostics(sim, draft, tl) -> dict:
     a = sim.object_qpos_adr
     obj = draft.qpos[:, a : a + 3]
     half = np.asarray(sim.spec.object.size_m) / 2
-    gap = np.abs(_box_sdf(pos[:, 2:4], obj[:, None, :], half))  # box stays level
+    rot = np.empty((len(obj), 9))
+    for k, quat in enumerate(draft.qpos[:, a + 3 : a + 7]):
+        mujoco.mju_quat2Mat(rot[k], quat)
+    gap = np.abs(_box_sdf(pos[:, 2:4], obj, rot.reshape(-1, 3, 3), half))
     grasped = draft.contacts[:, 2] > 0.5
     acc = np.diff(draft.qvel[:, sim.hinge_dof_adr], axis=0)
     out = {

@@ -10,10 +10,12 @@ import numpy as np
 from core.draft.diagnostics import diagnostics
 from core.draft.facts import KP, body_facts, goal_pose, object_pose0, scene_boxes
 from core.draft.fk import fk_model
-from core.draft.keyframes import Keyframer, hinge_ranges_rad, ik_geometry, qpos_from_x
+from core.draft.footsteps import plan_steps
+from core.draft.frames import rz
+from core.draft.keyframes import Keyframer, hinge_ranges_rad, ik_geometry
 from core.draft.plan import Infeasible, check_reach, task_plan
 from core.draft.schedule import phase_gates, relative_transforms
-from core.draft.solve_keys import solve_keyframes
+from core.draft.solve_keys import solve_keyframes, world_qpos
 from core.draft.stages import STAGES, HorizonTooShort, plan_stages
 from core.draft.timeline import build_timeline
 from core.draft.track import correct_frame, limb_table
@@ -43,24 +45,33 @@ def _qvel(m: mujoco.MjModel, qpos: np.ndarray, dt: float) -> np.ndarray:
     return v
 
 
-def _correct_all(sim, tl, ranges) -> tuple[np.ndarray, float]:
+def _correct_all(sim, tl) -> tuple[np.ndarray, np.ndarray]:
+    """World qpos per frame: nominal pose in the moving stance frame, object on its path, limbs
+    corrected onto planted feet / grasping palms, each frame warm-started from the previous
+    frame's correction (so the limb solution does not jump between IK branches).
+    Returns (qpos (K, nq), worst limb position error per frame (K,))."""
     m = sim.mj_model
     d = mujoco.MjData(m)
-    tab = limb_table(sim, ranges)
+    tab = limb_table(sim, hinge_ranges_rad(sim))
     foot_rot = body_facts_rot(sim)
-    out = np.empty((len(tl.x_nom), m.nq))
-    worst = 0.0
-    for k, x in enumerate(tl.x_nom):
-        q = qpos_from_x(sim, x, sim.qpos_stand)
-        q[sim.object_qpos_adr : sim.object_qpos_adr + 3] = tl.box_pos[k]
-        targets = {"l_foot": (tl.feet_pos[k, 0], foot_rot[0]),
-                   "r_foot": (tl.feet_pos[k, 1], foot_rot[1])}  # fmt: skip
+    out = np.empty((len(tl.x_local), m.nq))
+    errs = np.zeros(len(tl.x_local))
+    a = sim.object_qpos_adr
+    prev_delta = np.zeros(m.nq)
+    limb_adr = np.concatenate(list(tab.qadr.values()))
+    for k, x in enumerate(tl.x_local):
+        q = world_qpos(sim, tl.frame[k], x, sim.qpos_stand)
+        q[a : a + 3], q[a + 3 : a + 7] = tl.box_pos[k], tl.box_quat[k]
+        nominal = q.copy()
+        q[limb_adr] += prev_delta[limb_adr]
+        targets = {n: (tl.feet_pos[k, i], rz(float(tl.feet_yaw[k, i])) @ foot_rot[i])
+                   for i, n in enumerate(("l_foot", "r_foot"))}  # fmt: skip
         if tl.palm_active[k]:
             targets["l_palm"] = (tl.palm_pos[k, 0], tl.palm_rot[k, 0])
             targets["r_palm"] = (tl.palm_pos[k, 1], tl.palm_rot[k, 1])
-        out[k], err = correct_frame(m, d, tab, q, targets)
-        worst = max(worst, err)
-    return out, worst
+        out[k], errs[k] = correct_frame(m, d, tab, q, targets)
+        prev_delta = out[k] - nominal
+    return out, errs
 
 
 def body_facts_rot(sim) -> np.ndarray:
@@ -91,9 +102,20 @@ def make_draft(sim, *, horizon: int | None = None) -> Draft:
         half = np.asarray(spec.object.size_m) / 2
         check_reach(sim, facts, goal, half)
         tp = task_plan(sim, facts, box0, box_quat, goal)
-        sp = plan_stages(float(tp.pick_feet[0, 0] - facts.foot_pos[0, 0]),
-                         float(np.hypot(*tp.carry_delta[:2])), spec.task.transport_speed_m_s,
-                         h * dt)  # fmt: skip
+        goal_quat = tp.goal_quat
+        steps = plan_steps(
+            tp.pick_frame,
+            tp.place_frame,
+            tp.foot_local,
+            spec.task.transport_speed_m_s,
+            sim.stature_m,
+        )
+        dist = float(np.hypot(*(tp.place_frame[:2] - tp.pick_frame[:2])))
+        what = (
+            f"turning {abs(np.degrees(tp.turn_rad)):.0f} deg and walking {dist:.2f} m at "
+            f"{spec.task.transport_speed_m_s:.2f} m/s"
+        )
+        sp = plan_stages(0.0, steps.duration_s, h * dt, what)  # fmt: skip
         kf = Keyframer(sim, facts, scene_boxes(sim), ik_geometry(sim, facts),
                        spec.task.technique, *fk_model(sim.mj_model))  # fmt: skip
         t_ik = time.perf_counter()
@@ -102,15 +124,17 @@ def make_draft(sim, *, horizon: int | None = None) -> Draft:
     except (Infeasible, HorizonTooShort) as exc:
         diag["draft_s"] = time.perf_counter() - t_start
         return _infeasible(sim, t, str(exc), goal, goal_quat, diag)
-    tl = build_timeline(t, sp, keys, info["grasp"], tp, sim, facts)
-    qpos, track_err = _correct_all(sim, tl, hinge_ranges_rad(sim))
+    tl = build_timeline(t, sp, keys, info["grasp"], tp, steps, sim, facts)
+    qpos, track_err = _correct_all(sim, tl)
     qvel = _qvel(sim.mj_model, qpos, dt)
-    contacts = np.concatenate([tl.feet_on, np.repeat(tl.palms_on[:, None], 2, 1)], 1)
+    events = {k: int(np.ceil(v / dt - 1e-9)) for k, v in tl.events_s.items()}
+    frames = np.arange(len(t))
+    palms_on = ((frames >= events["lift_onset"]) & (frames < events["release"])).astype(float)
+    contacts = np.concatenate([tl.feet_on, np.repeat(palms_on[:, None], 2, 1)], 1)
     site_pos, site_mat = _keypoint_frames(sim, qpos)
     a = sim.object_qpos_adr
     rel_pos, rel_quat = relative_transforms(site_pos, site_mat, qpos[:, a : a + 3],
                                             qpos[:, a + 3 : a + 7])  # fmt: skip
-    events = {k: int(np.ceil(v / dt - 1e-9)) for k, v in tl.events_s.items()}
     draft = Draft(
         t_s=t, qpos=qpos, qvel=qvel, contacts=contacts, gates=phase_gates(t, contacts),
         t_rel_pos=rel_pos, t_rel_quat=rel_quat, stage_names=sp.names, stage_bounds_s=sp.bounds_s,
@@ -119,7 +143,8 @@ def make_draft(sim, *, horizon: int | None = None) -> Draft:
     )  # fmt: skip
     diag.update(info["keyframes"] and {"keyframes": info["keyframes"]})
     diag["gait"] = tl.gait
-    diag["limb_track_err_max_m"] = track_err
+    diag["limb_track_err_max_m"] = float(track_err.max())
+    diag["limb_track_err_frames_over_1mm"] = int(np.sum(track_err > 1e-3))
     diag.update(diagnostics(sim, draft, tl))
     diag["draft_s"] = time.perf_counter() - t_start
     return draft.with_diagnostics(diag)

@@ -1,5 +1,7 @@
-"""Footstep planning for straight walks: step length and cadence from speed, swing-foot paths,
-and a pelvis path consistent with them (the pelvis passes over the stance foot mid-swing)."""
+"""Footstep planning along a path of stance frames (x, y, yaw): pivot steps that turn the body
+in place (each foot turning at most 2·MAX_TURN_PER_FRAME_RAD per step), then straight steps
+with length and cadence from the transport speed; swing-foot paths, and a pelvis frame path
+through the double-support midpoints (the root yaw follows the feet)."""
 
 from __future__ import annotations
 
@@ -8,126 +10,165 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.draft.profiles import minjerk, ramp_profile
+from core.draft.frames import point_to_world, rz
+from core.draft.profiles import minjerk, via_spline
 
 SWING_HEIGHT_M = 0.06
 SWING_SHARE = 0.7  # share of each step interval spent in single support (swing)
 SWAY_M = 0.02  # lateral pelvis shift toward the stance foot (mid-swing)
+MAX_TURN_PER_FRAME_RAD = math.radians(30.0)  # alternating steps: each foot turns <= 60 deg
+TURN_STEP_S = 0.42  # duration of one pivot step
+PIVOT_BACK_M = 0.15  # the pivot lies this far from the start toward the destination
+RAMP_S = 0.6  # speed ramps: half at the start, half at the end of a walk
 
 
-def gait_for_speed(speed_m_s: float, stature_m: float, dist_m: float) -> tuple[float, float, int]:
-    """(step length m, cadence steps/s, number of foot swings) for a walk of `dist_m`.
+@dataclass(frozen=True)
+class Swing:
+    foot: int  # 0 left, 1 right
+    pos: np.ndarray  # (3,) sole-site target
+    yaw: float  # foot heading after the step (rad)
+    period_s: float
 
-    Preferred cadence rises with speed (≈ 1.3 + 0.6·v steps/s, carrying loads shortens steps);
-    step length = v / cadence, capped at 0.30·stature, then shortened so an integer number of
-    steps covers the distance exactly. Feet start and end side by side, so the last swing brings
-    the trailing foot level with the leading one: swings = steps + 1."""
-    d = abs(dist_m)
-    if d < 1e-3:
-        return 0.0, 0.0, 0
-    cadence_pref = 1.3 + 0.6 * speed_m_s
-    step_pref = min(speed_m_s / cadence_pref, 0.30 * stature_m)
-    n_steps = max(1, math.ceil(d / step_pref - 1e-9))
-    step = d / n_steps
-    return step, speed_m_s / step, n_steps + 1
+
+@dataclass(frozen=True)
+class StepPlan:
+    start: np.ndarray  # (3,) stance frame (x, y, yaw)
+    end: np.ndarray
+    swings: tuple[Swing, ...]
+    step_length_m: float
+    cadence_steps_s: float
+    n_turn_steps: int
+
+    @property
+    def duration_s(self) -> float:
+        if not self.swings:
+            return 0.0
+        return RAMP_S + sum(s.period_s for s in self.swings)
 
 
 @dataclass(frozen=True)
 class Walk:
-    """A planned straight walk sampled at the draft frames.
+    """A planned walk sampled at the draft frames (values held before t0 and after the end).
 
-    pelvis_offset (K, 3): displacement of the pelvis from its start (x progress, sway, drop);
-    feet_pos (K, 2, 3): left/right sole-site positions; feet_on (K, 2) 0/1 stance flags;
-    steps (S, 5): per swing [foot index, t_off, t_on, x_from, x_to]."""
+    frame (K, 3): stance frame path (x, y, yaw, yaw unwrapped); offset (K, 3): pelvis offset
+    in that frame (sway in y, drop in z); feet_pos (K, 2, 3); feet_yaw (K, 2); feet_on (K, 2)."""
 
-    pelvis_offset: np.ndarray
+    frame: np.ndarray
+    offset: np.ndarray
     feet_pos: np.ndarray
+    feet_yaw: np.ndarray
     feet_on: np.ndarray
-    steps: np.ndarray
-    step_length_m: float
-    cadence_steps_s: float
+    steps: list
 
 
-def walk_duration_s(dist_m: float, speed_m_s: float) -> float:
-    """Time for a walk: cruise time plus one ramp (half a step period at each end)."""
+def gait_for_speed(speed_m_s: float, stature_m: float, dist_m: float) -> tuple[float, float, int]:
+    """(step length m, cadence steps/s, steps) to cover `dist_m`: preferred cadence
+    ≈ 1.3 + 0.6·v steps/s, step = v / cadence capped at 0.30·stature, then shortened so an
+    integer number of steps covers the distance exactly."""
     d = abs(dist_m)
     if d < 1e-3:
-        return 0.0
-    return d / speed_m_s + ramp_time_s(speed_m_s)
+        return 0.0, 0.0, 0
+    step_pref = min(speed_m_s / (1.3 + 0.6 * speed_m_s), 0.30 * stature_m)
+    n = max(1, math.ceil(d / step_pref - 1e-9))
+    return d / n, speed_m_s * n / d, n
 
 
-def ramp_time_s(speed_m_s: float) -> float:
-    return 0.6
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
-def plan_walk(
-    t: np.ndarray,
-    t0: float,
-    t1: float,
-    feet_start: np.ndarray,
-    delta_xy: np.ndarray,
-    speed_m_s: float,
-    stature_m: float,
-    drop_m: float,
-) -> Walk:
-    """Plan a walk on [t0, t1] moving both feet by `delta_xy` (feet_start (2, 3) left/right).
+def plan_steps(start, end, foot_local, speed_m_s: float, stature_m: float) -> StepPlan:
+    """Stance frames from `start` to `end` (x, y, yaw): pivot frames turning in place (about a
+    point PIVOT_BACK_M toward the destination), then straight frames; swings alternate feet,
+    swing j putting its foot at its place in frame j, a last swing closing the other foot.
 
-    Args:
-      t: (K,) frame times; feet_start: (2, 3) sole-site positions; delta_xy: (2,) m.
-      drop_m: how far the pelvis lowers while walking (so the stance leg reaches the floor).
-    Returns a Walk sampled at t (values held before t0 and after t1)."""
+    foot_local (2, 3): sole sites in a stance frame (left, right). A half-turn goes CCW."""
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    turn = _wrap(float(end[2] - start[2]))
+    if abs(turn) > math.pi - 1e-6:
+        turn = math.pi
+    n_turn = math.ceil(abs(turn) / MAX_TURN_PER_FRAME_RAD - 1e-9)
+    travel = end[:2] - start[:2]
+    dist = float(np.hypot(*travel))
+    back = min(PIVOT_BACK_M, dist) if n_turn else 0.0
+    pivot = start[:2] + (travel / max(dist, 1e-9)) * back
+    frames = []  # (frame, period)
+    for i in range(1, n_turn + 1):
+        s = i / n_turn
+        frames.append((np.array([*(start[:2] + s * (pivot - start[:2])), start[2] + s * turn]),
+                       TURN_STEP_S))  # fmt: skip
+    yaw_end = start[2] + turn
+    step, cadence, n_walk = gait_for_speed(
+        speed_m_s, stature_m, float(np.hypot(*(end[:2] - pivot)))
+    )
+    for k in range(1, n_walk + 1):
+        yaw = yaw_end if n_turn else start[2] + k / n_walk * turn
+        frames.append((np.array([*(pivot + k / n_walk * (end[:2] - pivot)), yaw]), 1.0 / cadence))
+    swings = []
+    lead = 1 if turn < -1e-6 else 0
+    for j, (fr, period) in enumerate(frames):
+        foot = (lead + j) % 2
+        swings.append(Swing(foot, point_to_world(fr, foot_local[foot]), float(fr[2]), period))
+    if frames:
+        fr, period = frames[-1]
+        foot = (lead + len(frames)) % 2
+        swings.append(Swing(foot, point_to_world(fr, foot_local[foot]), float(fr[2]), period))
+    return StepPlan(start, np.array([*end[:2], yaw_end]), tuple(swings), step, cadence, n_turn)
+
+
+def _frame_of_feet(pos: np.ndarray, yaw: np.ndarray, foot_local: np.ndarray) -> np.ndarray:
+    y = float(np.mean(yaw))
+    xy = pos[:, :2].mean(0) - (rz(y) @ foot_local.mean(0))[:2]
+    return np.array([xy[0], xy[1], y])
+
+
+def sample_walk(t: np.ndarray, t0: float, plan: StepPlan, foot_local: np.ndarray,
+                drop_m: float) -> Walk:  # fmt: skip
+    """Sample a StepPlan starting at t0 on the frames t: swing feet (minimum-jerk along and in
+    yaw, a 4s²(1-s)² lift), stance flags, the stance-frame path through the double-support
+    midpoints (quintic via-point spline), sway toward the stance foot and the pelvis drop."""
     t = np.asarray(t, float)
-    dist = float(np.hypot(*delta_xy))
-    direction = np.asarray(delta_xy, float) / max(dist, 1e-9)
     k = len(t)
-    feet = np.repeat(feet_start[None].astype(float), k, axis=0)
+    feet0 = point_to_world(plan.start, foot_local)
+    feet = np.repeat(feet0[None], k, 0)
+    fyaw = np.full((k, 2), plan.start[2])
     on = np.ones((k, 2))
-    offset = np.zeros((k, 3))
-    step, cadence, n_swing = gait_for_speed(speed_m_s, stature_m, dist)
-    if n_swing == 0:
-        return Walk(offset, feet, on, np.zeros((0, 5)), 0.0, 0.0)
-    prog = ramp_profile(t, t0, t1, dist, ramp_time_s(speed_m_s))
-    # double-support instants: pelvis progress equals the midpoint of the planted feet
-    mids = [0.0] + [(i - 0.5) * step for i in range(1, n_swing)] + [dist]
-    fine_t = np.linspace(t0, t1, 2001)
-    fine_p = ramp_profile(fine_t, t0, t1, dist, ramp_time_s(speed_m_s))
-    ds_t = np.interp(mids, fine_p + np.arange(len(fine_p)) * 1e-12, fine_t)
-    ds_t[0], ds_t[-1] = t0, t1
-    # lead with the foot on the side we are not shifting toward (left by default)
-    first = 0
-    pos_along = [0.0, 0.0]
-    steps = []
     sway = np.zeros(k)
-    for i in range(n_swing):
-        foot = (first + i) % 2
-        ta, tb = ds_t[i], ds_t[i + 1]
-        mid, half = 0.5 * (ta + tb), 0.5 * SWING_SHARE * (tb - ta)
+    cur_pos, cur_yaw = feet0.copy(), np.full(2, plan.start[2])
+    knots_t, knots_f = [t0], [plan.start.copy()]
+    ta = t0 + RAMP_S / 2
+    steps = []
+    for j, sw in enumerate(plan.swings):
+        tb = ta + sw.period_s
+        mid, half = 0.5 * (ta + tb), 0.5 * SWING_SHARE * sw.period_s
         t_off, t_on = mid - half, mid + half
-        x_from = pos_along[foot]
-        x_to = dist if i == n_swing - 1 else min((i + 1) * step, dist)
-        pos_along[foot] = x_to
-        steps.append([foot, t_off, t_on, x_from, x_to])
         s = (t - t_off) / (t_on - t_off)
         sel = t > t_off
-        along = x_from + (x_to - x_from) * minjerk(s)
-        feet[sel, foot, :2] = feet_start[foot, :2] + direction * along[sel, None]
+        prog = minjerk(s)[sel]
+        f = sw.foot
+        feet[sel, f] = cur_pos[f] + (sw.pos - cur_pos[f]) * prog[:, None]
+        fyaw[sel, f] = cur_yaw[f] + (sw.yaw - cur_yaw[f]) * prog
         lift = np.where((s > 0) & (s < 1), 16.0 * s**2 * (1 - s) ** 2, 0.0)
-        feet[:, foot, 2] += SWING_HEIGHT_M * lift
-        on[(s > 0) & (s < 1), foot] = 0.0
-        # sway toward the stance foot (the other one): +y for left stance
-        stance_sign = 1.0 if foot == 1 else -1.0
-        sway += (
-            stance_sign
-            * SWAY_M
-            * np.where((t > ta) & (t < tb), np.sin(np.pi * (t - ta) / (tb - ta)) ** 2, 0.0)
-        )
-    ramp = minjerk((t - t0) / ramp_time_s(speed_m_s)) - minjerk(
-        (t - (t1 - ramp_time_s(speed_m_s))) / ramp_time_s(speed_m_s)
-    )
-    offset[:, :2] = direction[None] * prog[:, None]
-    offset[:, 1] += sway
+        feet[:, f, 2] += SWING_HEIGHT_M * lift
+        on[(s > 0) & (s < 1), f] = 0.0
+        sign = 1.0 if f == 1 else -1.0  # stance on the left (+y) while the right foot swings
+        bump = np.where((t > ta) & (t < tb), np.sin(np.pi * (t - ta) / (tb - ta)) ** 2, 0.0)
+        sway += sign * SWAY_M * bump
+        steps.append([f, float(t_off), float(t_on), *map(float, sw.pos), sw.yaw])
+        cur_pos[f], cur_yaw[f] = sw.pos, sw.yaw
+        if j < len(plan.swings) - 1:
+            knots_t.append(tb)
+            knots_f.append(_frame_of_feet(cur_pos, cur_yaw, foot_local))
+        ta = tb
+    t_end = ta + RAMP_S / 2
+    knots_t.append(t_end)
+    knots_f.append(_frame_of_feet(cur_pos, cur_yaw, foot_local))
+    frame = via_spline(t, np.array(knots_t), np.array(knots_f))
+    ramp = minjerk((t - t0) / RAMP_S) - minjerk((t - (t_end - RAMP_S)) / RAMP_S)
+    offset = np.zeros((k, 3))
+    offset[:, 1] = sway
     offset[:, 2] = -drop_m * ramp
-    return Walk(offset, feet, on, np.asarray(steps), step, cadence)
+    return Walk(frame, offset, feet, fyaw, on, steps)
 
 
 def walk_drop_m(leg_length_m: float, step_length_m: float) -> float:

@@ -10,11 +10,12 @@ import numpy as np
 
 from core.draft.facts import BodyFacts, SceneBox
 from core.draft.fk import FkParams, FkTree
+from core.draft.frames import point_to_local, rot_to_local
 from core.draft.ik import MAX_OBSTACLES, N_X, IkGeometry, IkProblem, geom_points, solve_ik
 
 IK_ITERS = 40
 FOOT_POS_W, FOOT_ROT_W = 30000.0, 1000.0
-PALM_POS_W, PALM_ROT_W = 3000.0, 100.0
+PALM_POS_W, PALM_ROT_W = 30000.0, 300.0
 CLEAR_MARGIN_M, CLEAR_W = 0.015, 3000.0
 
 # posture priors (target rad, weight) for the lift keyframes by technique
@@ -44,17 +45,9 @@ def qpos_from_x(sim, x: np.ndarray, base: np.ndarray) -> np.ndarray:
 
 
 def hinge_ranges_rad(sim) -> np.ndarray:
-    """(29, 2) hinge limits from the model; where the model's limits are implausibly narrow
-    (MjSpec read radians as degrees), the joint table's human ranges."""
+    """(29, 2) hinge limits (rad) from the model's jnt_range."""
     m = sim.mj_model
-    ids = [m.joint(n).id for n in sim.hinge_names]
-    rng = m.jnt_range[ids].copy()
-    if np.max(rng[:, 1] - rng[:, 0]) < 0.5:
-        from core.body.joints import HINGES
-
-        table = {h.name: np.deg2rad(h.range_deg) for h in HINGES}
-        rng = np.array([table[n] for n in sim.hinge_names])
-    return rng
+    return m.jnt_range[[m.joint(n).id for n in sim.hinge_names]].astype(float)
 
 
 def ik_geometry(sim, facts: BodyFacts) -> IkGeometry:
@@ -92,8 +85,9 @@ class Keyframer:
         return [mujoco.mj_id2name(self.sim.mj_model, mujoco.mjtObj.mjOBJ_GEOM, g)
                 for g in self.facts.humanoid_geoms]  # fmt: skip
 
-    def base(self, obj_pos: np.ndarray, obj_half: np.ndarray, prior: dict) -> dict:
-        """Problem arrays with feet, palms and COM terms off; obstacles = scene + object."""
+    def base(self, frame: np.ndarray, obj_pos, obj_rot, obj_half, prior: dict) -> dict:
+        """Problem arrays in the stance `frame` (targets must be given local to it) with feet,
+        palms and COM terms off; obstacles = scene + object (world poses, moved here)."""
         n_g = len(self.facts.humanoid_geoms)
         names = self._geom_names()
         k = MAX_OBSTACLES
@@ -101,10 +95,15 @@ class Keyframer:
         mask = np.zeros((n_g, k))
         boxes = [*self.boxes[: k - 1]]
         for i, b in enumerate(boxes):
-            center[i], rot[i], half[i] = b.center, b.rot, b.half
+            center[i], rot[i], half[i] = (
+                point_to_local(frame, b.center),
+                rot_to_local(frame, b.rot),
+                b.half,
+            )
             mask[:, i] = 1.0
         io = len(boxes)  # the object: everything but hands and forearms keeps clear of it
-        center[io], half[io] = obj_pos, obj_half
+        center[io], half[io] = point_to_local(frame, obj_pos), obj_half
+        rot[io] = rot_to_local(frame, obj_rot)
         mask[:, io] = [0.0 if ("palm" in n or "forearm" in n) else 1.0 for n in names]
         foot_bodies = {self.sim.body_ids["l_foot"], self.sim.body_ids["r_foot"]}
         body_of = self.sim.mj_model.geom_bodyid

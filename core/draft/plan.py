@@ -4,15 +4,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from core.draft.facts import BodyFacts
+from core.draft.frames import mat_quat, point_to_world, rz
 
 TOE_GAP_M = 0.05  # toes stay this far before a surface's front edge
 LIFT_CLEAR_M = 0.05  # the box rises straight up this far before moving toward the body
 PLACE_CLEAR_M = 0.05  # ... and passes this far above the platform before lowering
 PALM_OPEN_M = 0.04  # pre-grasp / release palm offset outward from the box faces
 REACH_MARGIN_M = 0.10  # hands must reach this far above the placement height
+FOOT_LIFT_M = 0.001  # planted soles 1 mm into the floor (the stand pose has them 2 mm in)
 
 
 class Infeasible(ValueError):
@@ -21,25 +24,59 @@ class Infeasible(ValueError):
 
 @dataclass(frozen=True)
 class TaskPlan:
-    pick_feet: np.ndarray  # (2, 3) sole sites at the pick-up stance
-    place_feet: np.ndarray  # (2, 3)
+    """Where the worker stands and where the box goes. Stance frames are (x, y, yaw) of the
+    pelvis's floor projection and heading; the worker faces the pick-up from its side toward
+    the platform, turns with pivot steps, walks and faces the platform to place."""
+
+    pick_frame: np.ndarray  # (3,)
+    place_frame: np.ndarray  # (3,) yaw unwrapped relative to pick_frame (turn = difference)
+    foot_local: np.ndarray  # (2, 3) sole-site targets in a stance frame (left, right)
     box0: np.ndarray  # (3,) box centre at rest on the pick-up surface
     box_quat: np.ndarray  # (4,)
     box_half: np.ndarray  # (3,)
-    carry_box: np.ndarray  # (3,) box centre while carrying, at the pick-up stance
-    place_via: tuple[np.ndarray, ...]  # box waypoints from carry to goal (excl. carry pose)
+    carry_local: np.ndarray  # (3,) box centre in the stance frame while carrying
+    raise_m: float  # the box rises this much during the walk (to pass above the platform)
+    place_via: tuple[np.ndarray, ...]  # box waypoints (world) from arrival to goal (incl.)
     goal: np.ndarray  # (3,)
+    goal_quat: np.ndarray  # (4,) the box's orientation after the turn
 
     @property
-    def carry_delta(self) -> np.ndarray:
-        return self.place_feet[0] - self.pick_feet[0]
+    def turn_rad(self) -> float:
+        return float(self.place_frame[2] - self.pick_frame[2])
+
+    def feet(self, frame: np.ndarray) -> np.ndarray:
+        return point_to_world(frame, self.foot_local)
+
+    @property
+    def pick_feet(self) -> np.ndarray:
+        return self.feet(self.pick_frame)
+
+    @property
+    def place_feet(self) -> np.ndarray:
+        return self.feet(self.place_frame)
 
 
-def _stance_x(front_edge_x: float, target_x: float, half_depth: float, f: BodyFacts) -> float:
-    """Sole-site x: toes TOE_GAP_M before the surface edge, at most ~a forearm from the box."""
-    by_edge = front_edge_x - TOE_GAP_M - f.toe_ahead_m
-    by_reach = target_x - half_depth - 0.25
-    return min(by_edge, by_reach)
+def _ray_exit_m(rect, p: np.ndarray, d: np.ndarray) -> float:
+    """Distance from p along unit d to the boundary of rect (x0, x1, y0, y1); 0 if outside."""
+    x0, x1, y0, y1 = rect
+    s = np.inf
+    for lo, hi, pi, di in ((x0, x1, p[0], d[0]), (y0, y1, p[1], d[1])):
+        if abs(di) > 1e-9:
+            s = min(s, ((hi if di > 0 else lo) - pi) / di)
+    return float(max(s, 0.0)) if np.isfinite(s) else 0.0
+
+
+def _stance(rect, target_xy, toward_xy, half, foot_local, f: BodyFacts) -> np.ndarray:
+    """Stance frame facing `target_xy` from the side of `rect` that faces `toward_xy`: toes
+    TOE_GAP_M before the edge and the sole centre at least a forearm from the box centre."""
+    d = np.asarray(toward_xy, float) - target_xy
+    d = d / max(float(np.hypot(*d)), 1e-9)
+    half_depth = abs(d[0]) * half[0] + abs(d[1]) * half[1]
+    s = max(_ray_exit_m(rect, target_xy, d) + TOE_GAP_M + f.toe_ahead_m, half_depth + 0.25)
+    sole = np.asarray(target_xy, float) + s * d
+    yaw = float(np.arctan2(-d[1], -d[0]))
+    origin = sole - (rz(yaw) @ foot_local.mean(0))[:2]
+    return np.array([origin[0], origin[1], yaw])
 
 
 def check_reach(sim, f: BodyFacts, goal: np.ndarray, box_half: np.ndarray) -> None:
@@ -70,25 +107,24 @@ def check_reach(sim, f: BodyFacts, goal: np.ndarray, box_half: np.ndarray) -> No
 def task_plan(sim, f: BodyFacts, box0, box_quat, goal) -> TaskPlan:
     sc = sim.spec.scene
     half = np.asarray(sim.spec.object.size_m) / 2
-    pick_x = _stance_x(sc.pickup.rect()[0], box0[0], half[0], f)
-    place_x = _stance_x(sc.platform.rect()[0], goal[0], half[0], f)
-    pick = f.foot_pos.copy()
-    pick[:, 0] = pick_x
-    pick[:, 1] = f.foot_pos[:, 1] + box0[1]
-    place = f.foot_pos.copy()
-    place[:, 0] = place_x
-    place[:, 1] = f.foot_pos[:, 1] + goal[1]
-    stature = sim.stature_m
-    carry = np.array(
-        [pick_x + f.toe_ahead_m * 0.3 + f.torso_radius_m + 0.06 + half[0], box0[1],
-         max(0.56 * stature, box0[2] + LIFT_CLEAR_M + 0.1)]
-    )  # fmt: skip
-    delta = place[0] - pick[0]
-    carry_end = carry + delta
+    foot_local = f.foot_pos - np.array([f.pelvis_pos[0], f.pelvis_pos[1], 0.0])
+    foot_local[:, 2] += FOOT_LIFT_M
+    pick = _stance(sc.pickup.rect(), box0[:2], goal[:2], half, foot_local, f)
+    sole_pick = point_to_world(pick, foot_local.mean(0))[:2]
+    place = _stance(sc.platform.rect(), goal[:2], sole_pick, half, foot_local, f)
+    turn = (place[2] - pick[2] + np.pi) % (2 * np.pi) - np.pi
+    if abs(turn) > np.pi - 1e-6:
+        turn = np.pi  # a half-turn goes CCW (as footsteps.plan_steps does)
+    place[2] = pick[2] + turn
+    ahead = foot_local[:, 0].mean() + f.toe_ahead_m * 0.3 + f.torso_radius_m + 0.06 + half[0]
+    carry_z = max(0.56 * sim.stature_m, box0[2] + LIFT_CLEAR_M + 0.1)
+    carry_local = np.array([ahead, 0.0, carry_z])
     above = goal[2] + PLACE_CLEAR_M
-    via = []
-    if carry_end[2] < above - 1e-3:
-        via.append(np.array([carry_end[0], carry_end[1], above]))
-    via.append(np.array([goal[0], goal[1], max(above, carry_end[2]) if not via else above]))
-    via.append(goal.copy())
-    return TaskPlan(pick, place, box0, box_quat, half, carry, tuple(via), goal)
+    raise_m = max(0.0, above - carry_z)
+    arrive = point_to_world(place, carry_local + np.array([0.0, 0.0, raise_m]))
+    via = (arrive, np.array([goal[0], goal[1], max(above, arrive[2])]), goal.copy())
+    box_rot = np.zeros(9)
+    mujoco.mju_quat2Mat(box_rot, box_quat)
+    goal_quat = mat_quat(rz(turn) @ box_rot.reshape(3, 3))
+    return TaskPlan(pick, place, foot_local, box0, box_quat, half, carry_local, raise_m, via,
+                    goal, goal_quat)  # fmt: skip

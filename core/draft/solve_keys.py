@@ -1,50 +1,97 @@
-"""Solve the draft's keyframes with the one compiled IK solver (pre-grasp ... release)."""
+"""Solve the draft's keyframes with the one compiled IK solver (pre-grasp ... release), each in
+its stance frame (the pick-up stance for reach/grasp/lift/carry, the platform stance after)."""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
 
+from core.draft.frames import (
+    point_to_local,
+    point_to_world,
+    root_to_world,
+    rot_to_local,
+    rot_to_world,
+    rz,
+)
 from core.draft.keyframes import TECHNIQUE_PRIOR, UPRIGHT_PRIOR, Keyframer, x_from_qpos
-from core.draft.plan import PALM_OPEN_M, Infeasible, TaskPlan
+from core.draft.plan import FOOT_LIFT_M, PALM_OPEN_M, Infeasible, TaskPlan
 
 SITE_TOL_M = 0.02  # a keyframe whose feet or palms miss by more is unreachable
+WITHDRAW_AHEAD_M = 0.0  # withdrawn palms: this far ahead of the sole centres
+PALMS = ("l_palm", "r_palm")
+
+
+def world_qpos(sim, frame: np.ndarray, x_local: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """qpos from x = [root pos, root rotvec, 29 hinges] local to a stance frame."""
+    q = base.copy()
+    q[0:3], q[3:7] = root_to_world(frame, x_local)
+    q[sim.hinge_qpos_adr] = x_local[6:]
+    return q
+
+
+def quat_rot(q) -> np.ndarray:
+    r = np.zeros(9)
+    mujoco.mju_quat2Mat(r, np.asarray(q, float))
+    return r.reshape(3, 3)
+
+
+STAND_BEND_RAD = {"hip_flex": 0.06, "knee_flex": 0.12, "ankle_flex": 0.06}
+STAND_DROP_M = 0.003  # what the slight knee bend shortens the legs by (about 2 mm) + 1 mm
+
+
+def stand_local(sim) -> np.ndarray:
+    """The model's stand pose as x local to its own stance frame (pelvis over the origin),
+    knees slightly bent (a straight knee is singular for the per-frame foot correction)."""
+    x = x_from_qpos(sim, sim.qpos_stand)
+    x[2] += FOOT_LIFT_M - STAND_DROP_M
+    for j, name in enumerate(sim.hinge_names):
+        x[6 + j] += STAND_BEND_RAD.get(name[2:], 0.0)
+    return x
+
+
+def grasp_faces(tp: TaskPlan) -> tuple[np.ndarray, np.ndarray]:
+    """Palm contact points on the box (box frame) for (left, right) palms: the centres of the
+    two faces on the worker's left and right at the pick-up stance, and their box axis."""
+    box_rot = quat_rot(tp.box_quat)
+    left = box_rot.T @ (rz(float(tp.pick_frame[2])) @ np.array([0.0, 1.0, 0.0]))
+    a = int(np.argmax(np.abs(left)))
+    face = np.zeros((2, 3))
+    face[0, a] = np.sign(left[a]) * tp.box_half[a]
+    face[1, a] = -face[0, a]
+    return face, np.array(a)
 
 
 def _palm_targets(box_pos, box_rot, rel_pos, rel_rot, open_m=0.0):
     """Palm poses from a box pose and palm-in-box poses; `open_m` moves them out along -normal."""
     pos = box_pos + rel_pos @ box_rot.T
     rot = np.einsum("ij,pjk->pik", box_rot, rel_rot)
-    pos = pos - open_m * rot[:, :, 2]
-    return pos, rot
+    return pos - open_m * rot[:, :, 2], rot
 
 
-def _quat_rot(q):
-    r = np.zeros(9)
-    mujoco.mju_quat2Mat(r, q)
-    return r.reshape(3, 3)
-
-
-def _stand_x(kf: Keyframer, feet: np.ndarray) -> np.ndarray:
-    x = x_from_qpos(kf.sim, kf.sim.qpos_stand)
-    x[0:2] += feet[0, :2] - kf.facts.foot_pos[0, :2]
-    return x
+def _sites(sim, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    d = mujoco.MjData(sim.mj_model)
+    d.qpos[:] = q
+    mujoco.mj_kinematics(sim.mj_model, d)
+    return (np.array([d.site(n).xpos.copy() for n in PALMS]),
+            np.array([d.site(n).xmat.reshape(3, 3).copy() for n in PALMS]))  # fmt: skip
 
 
 def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray], dict]:
-    """Returns keyframe vectors x (35,) by name and the grasp (palm-in-box) relative poses."""
-    f = kf.facts
-    sim = kf.sim
+    """Keyframe vectors x (35,) local to their stance frames, by name, and the grasp
+    (palm-in-box) relative poses."""
+    f, sim = kf.facts, kf.sim
     mass = sim.spec.object.resolved_mass_kg()
-    box_rot = _quat_rot(tp.box_quat)
-    lift_prior = TECHNIQUE_PRIOR[kf.technique]
+    rot0 = quat_rot(tp.box_quat)
+    rot1 = rz(tp.turn_rad) @ rot0  # the box after the turn
     keys: dict[str, np.ndarray] = {}
     report: dict = {}
 
-    def run(name, box_pos, feet, palms, full_rot, load, prior, x0):
-        pb = kf.base(box_pos, tp.box_half, prior)
-        kf.set_feet(pb, feet, f.foot_rot)
-        kf.set_palms(pb, palms[0], palms[1], full_rot, load)
+    def run(name, frame, box_pos, box_rot, palms, full_rot, load, prior, x0):
+        pb = kf.base(frame, box_pos, box_rot, tp.box_half, prior)
+        kf.set_feet(pb, point_to_local(frame, tp.feet(frame)), f.foot_rot)
+        kf.set_palms(pb, point_to_local(frame, palms[0]), rot_to_local(frame, palms[1]),
+                     full_rot, load)  # fmt: skip
         x, info = kf.solve(pb, x0)
         err = info["site_err_m"]
         report[name] = {"feet_err_m": float(err[:2].max()), "palm_err_m": float(err[2:].max()),
@@ -60,47 +107,47 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
         keys[name] = x
         return x
 
-    # grasp: palms on the side faces (normals only), then the palm-in-box poses are fixed
-    face = np.array([[0.0, tp.box_half[1], 0.0], [0.0, -tp.box_half[1], 0.0]])
-    d = mujoco.MjData(sim.mj_model)
-    d.qpos[:] = sim.qpos_stand
-    mujoco.mj_kinematics(sim.mj_model, d)
-    stand_palm_rot = np.array([d.site(n).xmat.reshape(3, 3) for n in ("l_palm", "r_palm")])
-    palm0 = (tp.box0 + face @ box_rot.T, np.einsum("ij,pjk->pik", box_rot, stand_palm_rot))
-    x_start = _stand_x(kf, tp.pick_feet)
-    x_start[2] -= 0.15
-    x = run("grasp", tp.box0, tp.pick_feet, palm0, False, 0.0, lift_prior, x_start)
-    d.qpos[:] = _qpos(kf, x)
-    mujoco.mj_kinematics(sim.mj_model, d)
-    sp = np.array([d.site(n).xpos for n in ("l_palm", "r_palm")])
-    sr = np.array([d.site(n).xmat.reshape(3, 3) for n in ("l_palm", "r_palm")])
-    # palm-in-box poses, snapped onto the faces (the IK leaves sub-mm residuals)
-    rel_pos = (sp - tp.box0) @ box_rot
-    rel_pos[:, 1] = face[:, 1]
-    rel_rot = np.einsum("ji,pjk->pik", box_rot, sr)
+    face, axis = grasp_faces(tp)
+    stand = stand_local(sim)
+    _, stand_rot = _sites(sim, sim.qpos_stand)  # palm frames of the stand pose (yaw 0)
+    pick, place = tp.pick_frame, tp.place_frame
+    palm0 = (tp.box0 + face @ rot0.T, rot_to_world(pick, stand_rot))
+    lift_prior = TECHNIQUE_PRIOR[kf.technique]
+    x0 = stand.copy()
+    x0[2] -= 0.15
+    x = run("grasp", pick, tp.box0, rot0, palm0, False, 0.0, lift_prior, x0)
+    sp, sr = _sites(sim, world_qpos(sim, pick, x, sim.qpos_stand))
+    rel_pos = (sp - tp.box0) @ rot0  # palm-in-box poses, snapped onto the faces
+    rel_pos[:, int(axis)] = face[:, int(axis)]
+    rel_rot = np.einsum("ji,pjk->pik", rot0, sr)
     grasp = {"rel_pos": rel_pos, "rel_rot": rel_rot}
 
-    def palms(box_pos, open_m=0.0):
+    def palms(box_pos, box_rot, open_m=0.0):
         return _palm_targets(box_pos, box_rot, rel_pos, rel_rot, open_m)
 
-    run("pregrasp", tp.box0, tp.pick_feet, palms(tp.box0, PALM_OPEN_M), True, 0.0, lift_prior, x)
+    run("pregrasp", pick, tp.box0, rot0, palms(tp.box0, rot0, PALM_OPEN_M), True, 0.0,
+        lift_prior, x)  # fmt: skip
     lift_box = tp.box0 + np.array([0, 0, 0.05])
-    x = run("lift", lift_box, tp.pick_feet, palms(lift_box), True, mass, lift_prior, x)
-    x = run("carry", tp.carry_box, tp.pick_feet, palms(tp.carry_box), True, mass, UPRIGHT_PRIOR, x)
-    x = x.copy()
-    x[0:3] += tp.carry_delta
-    keys["carry_end"] = x
-    for i, p in enumerate(tp.place_via):
-        x = run(f"place_{i}", p, tp.place_feet, palms(p), True, mass, UPRIGHT_PRIOR, x)
-    run("release", tp.goal, tp.place_feet, palms(tp.goal, PALM_OPEN_M), True, 0.0,
+    x = run("lift", pick, lift_box, rot0, palms(lift_box, rot0), True, mass, lift_prior, x)
+    carry_box = pick_carry_box(tp)
+    x = run("carry", pick, carry_box, rot0, palms(carry_box, rot0), True, mass, UPRIGHT_PRIOR, x)
+    arrive = tp.place_via[0]
+    x = run("carry_end", place, arrive, rot1, palms(arrive, rot1), True, mass, UPRIGHT_PRIOR, x)
+    for i, p in enumerate(tp.place_via[1:]):
+        x = run(f"place_{i}", place, p, rot1, palms(p, rot1), True, mass, UPRIGHT_PRIOR, x)
+    x = run("release", place, tp.goal, rot1, palms(tp.goal, rot1, PALM_OPEN_M), True, 0.0,
+            UPRIGHT_PRIOR, x)  # fmt: skip
+    # withdraw: open palms drawn back over the worker's side of the platform edge before the
+    # arms lower (otherwise they would sweep down through the platform)
+    back = palms(tp.goal, rot1, PALM_OPEN_M)
+    local = point_to_local(place, back[0])
+    local[:, 0] = min(local[:, 0].min(), tp.foot_local[:, 0].mean() + WITHDRAW_AHEAD_M)
+    local[:, 2] += 0.03
+    run("withdraw", place, tp.goal, rot1, (point_to_world(place, local), back[1]), True, 0.0,
         UPRIGHT_PRIOR, x)  # fmt: skip
-    keys["stand_pick"] = _stand_x(kf, tp.pick_feet)
-    keys["stand_place"] = _stand_x(kf, tp.place_feet)
-    keys["stand0"] = x_from_qpos(sim, sim.qpos_stand)
+    keys["stand"] = stand
     return keys, {"grasp": grasp, "keyframes": report}
 
 
-def _qpos(kf: Keyframer, x: np.ndarray) -> np.ndarray:
-    from core.draft.keyframes import qpos_from_x
-
-    return qpos_from_x(kf.sim, x, kf.sim.qpos_stand)
+def pick_carry_box(tp: TaskPlan) -> np.ndarray:
+    return point_to_world(tp.pick_frame, tp.carry_local)

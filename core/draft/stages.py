@@ -6,12 +6,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.draft.footsteps import walk_duration_s
-
 STAGES = ("approach", "reach", "grasp_lift", "carry", "place", "release", "retreat")
 WALK_STAGES = ("approach", "carry")
 # nominal durations of the manipulation stages (s), scaled together to fill the horizon
-MANIP_NOMINAL_S = {"reach": 1.0, "grasp_lift": 1.6, "place": 1.6, "release": 0.5, "retreat": 1.0}
+MANIP_NOMINAL_S = {"reach": 1.0, "grasp_lift": 1.6, "place": 1.6, "release": 0.5, "retreat": 1.2}
 MANIP_SCALE_RANGE = (0.6, 1.6)
 MIN_WALK_S = 0.4  # a walk stage shorter than this (no steps needed) is a pause
 
@@ -34,17 +32,15 @@ class HorizonTooShort(ValueError):
 
 
 def plan_stages(
-    approach_dist_m: float, carry_dist_m: float, speed_m_s: float, horizon_s: float
+    approach_s: float, carry_s: float, horizon_s: float, carry_what: str = ""
 ) -> StagePlan:
-    """Durations from distances and speed: walks take distance/speed plus a speed ramp; the
-    manipulation stages share the rest of the horizon (their nominal times scaled by one factor
-    within MANIP_SCALE_RANGE); time left over after the largest scale is a hold in `retreat`.
+    """Walk stages last as long as their footstep plans (steps from distance, turn and speed;
+    at least MIN_WALK_S); the manipulation stages share the rest of the horizon (nominal times
+    scaled by one factor within MANIP_SCALE_RANGE); time left after the largest scale is a
+    hold in `retreat`.
 
-    Raises HorizonTooShort with a planner-readable reason."""
-    walk = {
-        "approach": max(walk_duration_s(approach_dist_m, speed_m_s), MIN_WALK_S),
-        "carry": max(walk_duration_s(carry_dist_m, speed_m_s), MIN_WALK_S),
-    }
+    Raises HorizonTooShort with a planner-readable reason (`carry_what` describes the walk)."""
+    walk = {"approach": max(approach_s, MIN_WALK_S), "carry": max(carry_s, MIN_WALK_S)}
     manip_total = sum(MANIP_NOMINAL_S.values())
     free_s = horizon_s - sum(walk.values())
     scale = free_s / manip_total
@@ -52,8 +48,8 @@ def plan_stages(
     if scale < lo:
         need = sum(walk.values()) + lo * manip_total
         raise HorizonTooShort(
-            f"horizon {horizon_s:.2f} s is too short for this task: walking {carry_dist_m:.2f} m "
-            f"at {speed_m_s:.2f} m/s plus grasp, lift and placement needs at least {need:.1f} s "
+            f"horizon {horizon_s:.2f} s is too short for this task: {carry_what} ({carry_s:.1f} s) "
+            f"plus grasp, lift and placement needs at least {need:.1f} s "
             f"(raise execution.horizon or task.transport_speed_m_s)"
         )
     scale = min(scale, hi)

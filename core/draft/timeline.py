@@ -1,5 +1,5 @@
-"""Stage-wise nominal trajectories (joint space + root), blended across boundaries, and the
-task-space schedule (feet, box, palms) sampled at the draft frames."""
+"""Stage-wise nominal trajectories (joints + root local to the moving stance frame), blended
+across boundaries, and the task-space schedule (feet, box, palms) sampled at the draft frames."""
 
 from __future__ import annotations
 
@@ -7,23 +7,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.draft.footsteps import gait_for_speed, plan_walk, walk_drop_m
+from core.draft.footsteps import StepPlan, sample_walk, walk_drop_m
+from core.draft.frames import mat_quat, point_to_world, rz
 from core.draft.plan import PALM_OPEN_M, TaskPlan
 from core.draft.profiles import blend_weights, minjerk, via_spline
+from core.draft.solve_keys import quat_rot
 from core.draft.stages import StagePlan
 
 BLEND_WINDOW_S = 0.3
 GRASP_CLOSE_SHARE = 0.25  # share of grasp_lift spent closing the palms onto the faces
 LIFT_CLEAR_SHARE = 0.5
 PLACE_SETTLE_SHARE = 0.85  # the box reaches the goal here; the rest of `place` is a settle
+RAISE_SPAN = (0.25, 0.70)  # share of the carry over which the box rises to clear the platform
 
 
 @dataclass(frozen=True)
 class Timeline:
-    x_nom: np.ndarray  # (K, 35) blended nominal [root pos, root rotvec, hinges]
+    x_local: np.ndarray  # (K, 35) blended nominal [root pos, root rotvec, hinges] in `frame`
+    frame: np.ndarray  # (K, 3) stance frame path (x, y, yaw)
     feet_pos: np.ndarray  # (K, 2, 3)
+    feet_yaw: np.ndarray  # (K, 2)
     feet_on: np.ndarray  # (K, 2)
     box_pos: np.ndarray  # (K, 3)
+    box_quat: np.ndarray  # (K, 4)
     palm_pos: np.ndarray  # (K, 2, 3) targets (valid where palm_active)
     palm_rot: np.ndarray  # (K, 2, 3, 3)
     palm_active: np.ndarray  # (K,) bool: palms constrained (grasp_lift .. release)
@@ -32,87 +38,76 @@ class Timeline:
     gait: dict
 
 
-def _walk(t, span, feet, delta, spec, stature, leg):
-    step, _, _ = gait_for_speed(spec.task.transport_speed_m_s, stature, float(np.hypot(*delta)))
-    drop = walk_drop_m(leg, step) if step > 0 else 0.0
-    return plan_walk(t, span[0], span[1], feet, delta, spec.task.transport_speed_m_s, stature,
-                     drop)  # fmt: skip
-
-
-def _segments(t, sp: StagePlan, keys, tp: TaskPlan, walks) -> list[np.ndarray]:
-    """Nominal x(t) of each stage over the whole time axis (held outside the stage)."""
+def _segments(t, sp: StagePlan, keys, n_place: int, walk_offset) -> list[np.ndarray]:
+    """Nominal local x(t) of each stage over the whole time axis (held outside the stage)."""
+    last = f"place_{n_place - 1}"
+    r0, r1 = RAISE_SPAN
     out = []
     for name in sp.names:
         a, b = sp.span(name)
         dur = b - a
-        if name == "approach":
-            x = np.repeat(keys["stand0"][None], len(t), 0)
-            x[:, 0:3] += walks["approach"].pelvis_offset
-        elif name == "carry":
-            x = np.repeat(keys["carry"][None], len(t), 0)
-            x[:, 0:3] += walks["carry"].pelvis_offset
-        else:
-            seq = {
-                "reach": [(0, "stand_pick"), (1, "pregrasp")],
-                "grasp_lift": [(0, "pregrasp"), (GRASP_CLOSE_SHARE, "grasp"),
-                               (LIFT_CLEAR_SHARE, "lift"), (1, "carry")],
-                "place": [(0, "carry_end")]
-                + [((i + 1) * PLACE_SETTLE_SHARE / len(tp.place_via), f"place_{i}")
-                   for i in range(len(tp.place_via))] + [(1, f"place_{len(tp.place_via) - 1}")],
-                "release": [(0, f"place_{len(tp.place_via) - 1}"), (1, "release")],
-                "retreat": [(0, "release"), (min(1.0, 1.2 / dur), "stand_place")],
-            }[name]  # fmt: skip
-            kt = np.array([a + s * dur for s, _ in seq])
-            x = via_spline(t, kt, np.array([keys[k] for _, k in seq]))
+        seq = {
+            "approach": [(0, "stand"), (1, "stand")],
+            "reach": [(0, "stand"), (1, "pregrasp")],
+            "grasp_lift": [(0, "pregrasp"), (GRASP_CLOSE_SHARE, "grasp"),
+                           (LIFT_CLEAR_SHARE, "lift"), (1, "carry")],
+            "carry": [(0, "carry"), (r0, "carry"), (r1, "carry_end"), (1, "carry_end")],
+            "place": [(0, "carry_end")]
+            + [((i + 1) * PLACE_SETTLE_SHARE / n_place, f"place_{i}") for i in range(n_place)]
+            + [(1, last)],
+            "release": [(0, last), (1, "release")],
+            "retreat": [(0, "release"), (min(0.4, 0.5 / dur), "withdraw"),
+                        (min(1.0, 1.2 / dur), "stand")],
+        }[name]  # fmt: skip
+        kt = np.array([a + s * dur for s, _ in seq])
+        x = via_spline(t, kt, np.array([keys[k] for _, k in seq]))
+        if name == "carry":
+            x[:, 0:3] += walk_offset
         out.append(x)
     return out
 
 
-def _box_path(t, sp: StagePlan, tp: TaskPlan, carry_walk) -> tuple[np.ndarray, dict]:
+def _box_path(t, sp: StagePlan, tp: TaskPlan, walk) -> tuple[np.ndarray, np.ndarray, dict]:
     g0, g1 = sp.span("grasp_lift")
     c0, c1 = sp.span("carry")
     p0, p1 = sp.span("place")
     t_grasp = g0 + GRASP_CLOSE_SHARE * (g1 - g0)
     t_clear = g0 + LIFT_CLEAR_SHARE * (g1 - g0)
     t_place = p0 + PLACE_SETTLE_SHARE * (p1 - p0)
-    lift = np.array([tp.box0, tp.box0 + np.array([0.0, 0.0, 0.05]), tp.carry_box])
+    carry_box = point_to_world(tp.pick_frame, tp.carry_local)
+    lift = np.array([tp.box0, tp.box0 + np.array([0.0, 0.0, 0.05]), carry_box])
     box = via_spline(t, np.array([t_grasp, t_clear, g1]), lift)
-    carry = tp.carry_box + carry_walk.pelvis_offset
-    # raise the box during the walk where it must pass above the platform edge
-    raise_m = max(0.0, tp.place_via[0][2] - tp.carry_box[2]) if len(tp.place_via) > 2 else 0.0
-    ramp = minjerk((t - (c0 + 0.25 * (c1 - c0))) / (0.45 * (c1 - c0)))
-    carry[:, 2] += raise_m * ramp
+    rot0 = quat_rot(tp.box_quat)
+    yaw = np.where(t > c0, walk.frame[:, 2] - tp.pick_frame[2], 0.0)
+    yaw = np.where(t > c1, tp.turn_rad, yaw)
+    # during the walk the box rides with the stance frame (and the pelvis sway/drop), rising
+    # over RAISE_SPAN to pass above the platform edge
+    ramp = minjerk((t - (c0 + RAISE_SPAN[0] * (c1 - c0))) / (np.ptp(RAISE_SPAN) * (c1 - c0)))
+    local = tp.carry_local + walk.offset
+    local[:, 2] += tp.raise_m * ramp
     sel = (t > c0) & (t <= c1)
-    box[sel] = carry[sel]
-    via = [tp.carry_box + tp.carry_delta + [0, 0, raise_m], *tp.place_via]
-    kt = p0 + np.array([i * PLACE_SETTLE_SHARE / (len(via) - 1) for i in range(len(via))]) * (
-        p1 - p0
-    )
+    for k in np.nonzero(sel)[0]:
+        box[k] = point_to_world(walk.frame[k], local[k])
+    n = len(tp.place_via)
+    kt = p0 + np.array([i * PLACE_SETTLE_SHARE / (n - 1) for i in range(n)]) * (p1 - p0)
     sel = t > c1
-    box[sel] = via_spline(t[sel], kt, np.array(via))
-    return box, {"lift_onset": t_grasp, "placement": t_place}
+    box[sel] = via_spline(t[sel], kt, np.array(tp.place_via))
+    quat = np.array([mat_quat(rz(float(a)) @ rot0) for a in yaw])
+    return box, quat, {"lift_onset": t_grasp, "placement": t_place}
 
 
-def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, sim, facts) -> Timeline:
-    spec = sim.spec
-    feet_pick = tp.pick_feet
-    d_app = feet_pick[0, :2] - facts.foot_pos[0, :2]
-    walks = {
-        "approach": _walk(t, sp.span("approach"), facts.foot_pos, d_app, spec, sim.stature_m,
-                          facts.leg_length_m),
-        "carry": _walk(t, sp.span("carry"), feet_pick, tp.carry_delta[:2], spec, sim.stature_m,
-                       facts.leg_length_m),
-    }  # fmt: skip
-    segs = _segments(t, sp, keys, tp, walks)
+def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan, sim,
+                   facts) -> Timeline:  # fmt: skip
+    c0, _ = sp.span("carry")
+    drop = walk_drop_m(facts.leg_length_m, steps.step_length_m) if steps.swings else 0.0
+    walk = sample_walk(t, c0, steps, tp.foot_local, drop)
+    segs = _segments(t, sp, keys, len(tp.place_via) - 1, walk.offset)
     w = blend_weights(t, sp.bounds_s, np.full(len(sp.names) - 1, BLEND_WINDOW_S))
-    x_nom = np.einsum("kn,nkd->kd", w, np.array(segs))
-    _a0, a1 = sp.span("approach")
-    feet = np.where((t <= a1)[:, None, None], walks["approach"].feet_pos, walks["carry"].feet_pos)
-    on = np.where((t <= a1)[:, None], walks["approach"].feet_on, walks["carry"].feet_on)
-    box, ev = _box_path(t, sp, tp, walks["carry"])
-    rel_pos, rel_rot = grasp["rel_pos"], grasp["rel_rot"]
-    palm_pos = box[:, None, :] + rel_pos[None]  # box stays level: rotation is the identity
-    palm_rot = np.repeat(rel_rot[None], len(t), 0)
+    x_local = np.einsum("kn,nkd->kd", w, np.array(segs))
+    box, box_quat, ev = _box_path(t, sp, tp, walk)
+    box_rot = np.array([quat_rot(q) for q in box_quat])
+    palm_pos = box[:, None, :] + np.einsum("kij,pj->kpi", box_rot, grasp["rel_pos"])
+    palm_rot = np.einsum("kij,pjl->kpil", box_rot, grasp["rel_rot"])
     normal = palm_rot[:, :, :, 2]
     g0, _ = sp.span("grasp_lift")
     r0, r1 = sp.span("release")
@@ -123,6 +118,9 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, sim, facts) -> T
     active = (t >= g0) & (t <= r1)
     palms_on = ((t >= t_grasp) & (t < r0)).astype(float)
     ev["release"] = r0
-    gait = {k: {"step_length_m": v.step_length_m, "cadence_steps_s": v.cadence_steps_s,
-                "steps": v.steps.tolist()} for k, v in walks.items()}  # fmt: skip
-    return Timeline(x_nom, feet, on, box, palm_pos, palm_rot, active, palms_on, ev, gait)
+    gait = {"carry": {"step_length_m": steps.step_length_m,
+                      "cadence_steps_s": steps.cadence_steps_s,
+                      "pivot_steps": steps.n_turn_steps, "turn_deg": float(np.degrees(tp.turn_rad)),
+                      "steps": walk.steps}}  # fmt: skip
+    return Timeline(x_local, walk.frame, walk.feet_pos, walk.feet_yaw, walk.feet_on, box,
+                    box_quat, palm_pos, palm_rot, active, palms_on, ev, gait)  # fmt: skip

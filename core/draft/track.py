@@ -22,6 +22,7 @@ MAX_ITERS = 30
 TOL_M = 2e-5
 ROT_WEIGHT_M = 0.1  # 1 rad of orientation error counts as 10 cm
 DAMPING = 1e-4
+KNEE_MIN_RAD = 0.05
 
 
 @dataclass(frozen=True)
@@ -45,9 +46,14 @@ def limb_table(sim, ranges_rad: np.ndarray) -> LimbTable:
     return LimbTable(**out)
 
 
-def _rot_err(cur: np.ndarray, tgt: np.ndarray) -> np.ndarray:
-    """Small-angle rotation (world) taking `cur` to `tgt` (both 3x3)."""
-    return 0.5 * sum(np.cross(cur[:, i], tgt[:, i]) for i in range(3))
+AXIS_W = {"foot": (1.0, 1.0, 1.0), "palm": (0.1, 0.0, 1.0)}  # palms: normal (z) first
+
+
+def _rot_err(cur: np.ndarray, tgt: np.ndarray, w) -> np.ndarray:
+    """Small-angle rotation (world) taking `cur`'s weighted axes onto `tgt`'s (both 3x3):
+    feet keep their full orientation, palms their normal (and loosely their x axis), as the
+    keyframe IK does."""
+    return 0.5 * sum(w[i] * np.cross(cur[:, i], tgt[:, i]) for i in range(3))
 
 
 def correct_frame(
@@ -61,9 +67,14 @@ def correct_frame(
     the root and trunk). targets: limb -> (position (3,), rotation (3, 3)).
     Returns (corrected qpos, worst position error m)."""
     q = q.copy()
-    for limb in targets:  # the knee/elbow must start off full extension to bend the right way
-        a = tab.qadr[limb][3]
-        q[a] = max(q[a], 0.15)
+    d.qpos[:] = q
+    mujoco.mj_kinematics(m, d)
+    for limb, (pos, _) in targets.items():
+        # a knee that must move its foot must start off full extension to bend the right way
+        off = np.linalg.norm(pos - d.site_xpos[tab.site_id[limb]])
+        if limb.endswith("foot") and off > TOL_M:
+            a = tab.qadr[limb][3]
+            q[a] = max(q[a], KNEE_MIN_RAD)
     jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     worst = 0.0
     for _ in range(MAX_ITERS):
@@ -74,7 +85,7 @@ def correct_frame(
         for limb, (pos, rot) in targets.items():
             s = tab.site_id[limb]
             e_p = pos - d.site_xpos[s]
-            e_r = _rot_err(d.site_xmat[s].reshape(3, 3), rot)
+            e_r = _rot_err(d.site_xmat[s].reshape(3, 3), rot, AXIS_W[limb[2:]])
             worst = max(worst, float(np.linalg.norm(e_p)))
             mujoco.mj_jacSite(m, d, jp, jr, s)
             cols = tab.dadr[limb]
