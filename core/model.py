@@ -160,7 +160,7 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
       base_dir: directory relative mesh paths in the spec are resolved against.
     Returns:
       SimModel (see docs/INTERFACES.md). Raises BuildError for unbuildable geometry."""
-    check_buildable(spec)
+    check_buildable(spec, base_dir)
     stature_m, mass_kg = spec.worker.resolved()
     spec_mj = mujoco.MjSpec()
     spec_mj.modelname = "exechoi"

@@ -3,12 +3,24 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from core.scene.errors import BuildError
+from core.scene.mesh import mesh_bounds, resolve_mesh_path
 from core.spec import BoxObstacle, SurfaceSpec, VariantSpec
 
 # The worker starts at the origin facing +x; this disc (m) around it must be free.
 START_CLEAR_RADIUS_M = 0.30
+
+
+def _obstacle_extent(ob, base_dir) -> tuple[tuple[float, float, float, float], float]:
+    """(footprint rectangle, lowest z) of a box or mesh obstacle."""
+    if isinstance(ob, BoxObstacle):
+        return _box_xy_rect(ob), ob.position_m[2] - ob.size_m[2] / 2
+    i = "?"
+    lo, hi = mesh_bounds(resolve_mesh_path(ob.mesh, base_dir), ob.scale, f"scene.obstacles.{i}")
+    (x, y, z) = ob.position_m
+    return (x + lo[0], x + hi[0], y + lo[1], y + hi[1]), z + lo[2]
 
 
 def _box_xy_rect(ob: BoxObstacle) -> tuple[float, float, float, float]:
@@ -24,19 +36,16 @@ def _overlap(a, b) -> bool:
 
 
 def _surface_vs_obstacles(
-    field: str, surf: SurfaceSpec, spec: VariantSpec, problems: list[str]
+    field: str, surf: SurfaceSpec, spec: VariantSpec, extents, problems: list[str]
 ) -> None:
     top_m = surf.height_m + spec.object.size_m[2]  # the surface plus the box resting on it
-    for i, ob in enumerate(spec.scene.obstacles):
-        if not isinstance(ob, BoxObstacle):
-            continue
-        z0 = ob.position_m[2] - ob.size_m[2] / 2
+    for i, (rect, z0) in enumerate(extents):
         # an obstacle overlapping the footprint below the top of the resting box intersects
         # the surface or the box standing on it
-        if _overlap(surf.rect(), _box_xy_rect(ob)) and z0 < top_m:
+        if _overlap(surf.rect(), rect) and z0 < top_m:
             problems.append(
                 f"scene.{field}: intersects scene.obstacles.{i} (obstacle footprint "
-                f"{_fmt(_box_xy_rect(ob))} overlaps the surface footprint {_fmt(surf.rect())} "
+                f"{_fmt(rect)} overlaps the surface footprint {_fmt(surf.rect())} "
                 f"below {top_m:.2f} m, the top of the box resting there); move one of them"
             )
 
@@ -55,7 +64,7 @@ def _object_fits(field: str, surf: SurfaceSpec, spec: VariantSpec, problems: lis
         )
 
 
-def _start_clear(spec: VariantSpec, problems: list[str]) -> None:
+def _start_clear(spec: VariantSpec, extents, problems: list[str]) -> None:
     r = START_CLEAR_RADIUS_M
     start = (-r, r, -r, r)
     for field in ("pickup", "platform"):
@@ -65,21 +74,29 @@ def _start_clear(spec: VariantSpec, problems: list[str]) -> None:
                 f"scene.{field}.position_m: the surface footprint {_fmt(surf.rect())} covers "
                 f"the worker's start area (within {r:.2f} m of the origin)"
             )
-    for i, ob in enumerate(spec.scene.obstacles):
-        if isinstance(ob, BoxObstacle) and _overlap(start, _box_xy_rect(ob)):
+    for i, (rect, _) in enumerate(extents):
+        if _overlap(start, rect):
             problems.append(
                 f"scene.obstacles.{i}.position_m: the obstacle covers the worker's start area "
                 f"(within {r:.2f} m of the origin)"
             )
 
 
-def check_buildable(spec: VariantSpec) -> None:
+def check_buildable(spec: VariantSpec, base_dir: str | Path = ".") -> None:
     """Raise BuildError listing every geometric contradiction in the spec."""
     problems: list[str] = []
+    extents = []
+    for i, ob in enumerate(spec.scene.obstacles):
+        try:
+            extents.append(_obstacle_extent(ob, base_dir))
+        except BuildError as exc:
+            raise BuildError(
+                [p.replace("scene.obstacles.?", f"scene.obstacles.{i}.mesh") for p in exc.problems]
+            ) from None
     for field in ("pickup", "platform"):
         surf = getattr(spec.scene, field)
-        _surface_vs_obstacles(field, surf, spec, problems)
+        _surface_vs_obstacles(field, surf, spec, extents, problems)
         _object_fits(field, surf, spec, problems)
-    _start_clear(spec, problems)
+    _start_clear(spec, extents, problems)
     if problems:
         raise BuildError(problems)

@@ -30,11 +30,7 @@ def resolve_mesh_path(mesh: str, base_dir: str | Path) -> Path:
     return p if p.is_absolute() else Path(base_dir) / p
 
 
-def convex_pieces(path: Path, scale: float, field: str) -> list[tuple[np.ndarray, np.ndarray]]:
-    """(vertices (V,3), faces (F,3)) of the convex hulls of the mesh's connected parts.
-
-    A non-convex connected part is replaced by its convex hull (conservative for clearance);
-    raises BuildError naming `field` when the file cannot be read or has no volume."""
+def _load(path: Path, scale: float, field: str) -> trimesh.Trimesh:
     try:
         loaded = trimesh.load(str(path), force="mesh")
     except Exception as exc:  # trimesh raises many types for bad files
@@ -42,6 +38,21 @@ def convex_pieces(path: Path, scale: float, field: str) -> list[tuple[np.ndarray
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.vertices) < 4:
         raise BuildError([f"{field}: mesh {path} has no triangles"])
     loaded.apply_scale(scale)
+    return loaded
+
+
+def mesh_bounds(path: Path, scale: float, field: str) -> tuple[np.ndarray, np.ndarray]:
+    """(min xyz, max xyz) of the scaled mesh in its own frame (m)."""
+    b = _load(path, scale, field).bounds
+    return np.asarray(b[0]), np.asarray(b[1])
+
+
+def convex_pieces(path: Path, scale: float, field: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(vertices (V,3), faces (F,3)) of the convex hulls of the mesh's connected parts.
+
+    A non-convex connected part is replaced by its convex hull (conservative for clearance);
+    raises BuildError naming `field` when the file cannot be read or has no volume."""
+    loaded = _load(path, scale, field)
     parts = loaded.split(only_watertight=False) or [loaded]
     if len(parts) > MAX_PIECES:
         parts = sorted(parts, key=lambda m: -m.convex_hull.volume)[:MAX_PIECES]

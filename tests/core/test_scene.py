@@ -144,3 +144,16 @@ def test_body_clearance_at_stand_and_inside_an_obstacle(sim_small):
     xpos[table.geom_ids[i], 0] += 0.4
     dist2 = np.asarray(sdf.body_clearance(table, boxes, xpos, d.geom_xmat))
     assert dist2[i, 0] < 0
+
+
+def test_mesh_obstacle_inside_the_platform_is_a_build_error(small_spec_data, tmp_path):
+    path = tmp_path / "crate.stl"
+    trimesh.creation.box((0.3, 0.3, 0.3)).export(path)
+    data = {**small_spec_data, "scene": dict(small_spec_data["scene"])}
+    # platform top at 1.00 m around x = 2.2: a crate centred at (2.2, 0, 0.9) is inside it
+    data["scene"]["obstacles"] = [
+        {"kind": "mesh", "mesh": str(path), "position_m": [2.2, 0.0, 0.9]}
+    ]
+    with pytest.raises(BuildError) as exc:
+        build(parse_spec(data))
+    assert exc.value.problems[0].startswith("scene.platform: intersects scene.obstacles.0")
