@@ -9,4 +9,4 @@ COPY migrations ./migrations
 COPY alembic.ini ./
 RUN pip install --no-cache-dir .
 EXPOSE 8000
-CMD ["exechoi", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "0"]
+CMD ["exechoi", "serve", "--host", "0.0.0.0", "--port", "8000", "--workers", "0", "--no-demo"]
