@@ -21,6 +21,19 @@ from core.execute.layout import N_HINGE, DraftArrays, Layout, SimArrays
 
 RIDGE_FORCE = 1e-6  # per N² (forces are cheap)
 RIDGE_MOMENT = 1e-3  # per (N·m)²: foot/palm moments are penalised so forces carry the load
+QACC_SMOOTH_FRAMES = 2.0  # Gaussian σ (frames) on the draft's qacc: its stage blends have
+# velocity jumps whose finite-difference spikes would otherwise saturate the feed-forward
+
+
+def smooth_time(x: jax.Array, sigma_frames: float) -> jax.Array:
+    """Gaussian smoothing along axis 0 with edge padding (σ in frames; 0 = unchanged)."""
+    if sigma_frames <= 0:
+        return x
+    r = int(np.ceil(3 * sigma_frames))
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma_frames) ** 2)
+    k = jnp.asarray(k / k.sum(), x.dtype)
+    xp = jnp.concatenate([jnp.repeat(x[:1], r, 0), x, jnp.repeat(x[-1:], r, 0)], axis=0)
+    return jax.vmap(lambda col: jnp.convolve(col, k, mode="valid"), in_axes=1, out_axes=1)(xp)
 
 
 def _contact_free_id(m: Any, qpos: jax.Array, qvel: jax.Array, qacc: jax.Array) -> tuple:
@@ -71,7 +84,7 @@ def inverse_dynamics_ff(lay: Layout, sa: SimArrays, da: DraftArrays, dt_s: float
 
     qacc is the forward difference of the draft's qvel, so frame k's torque drives k -> k+1.
     """
-    qacc = (da.qvel[1:] - da.qvel[:-1]) / dt_s
+    qacc = smooth_time((da.qvel[1:] - da.qvel[:-1]) / dt_s, QACC_SMOOTH_FRAMES)
     hinge, root = jax.vmap(lambda q, v, a, c: _frame(lay, sa, q, v, a, c))(
         da.qpos[:-1], da.qvel[:-1], qacc, da.gates[:-1]
     )

@@ -103,14 +103,13 @@ def work_kj(power_pos_w: np.ndarray, dt_s: float) -> float:
 
 
 def residual_bw(residual: np.ndarray, body_weight_n: float) -> np.ndarray:
-    """Root residual per frame as a fraction of body weight: max(|F|/BW, |M|/(BW·1 m)).
+    """Root residual per frame as a fraction of body weight: the largest |component| / BW.
 
-    Args: residual (T, 6) force N (0:3) and moment N·m (3:6) applied at the root.
+    The bound (residual_bound_bw) applies per component, as the actuators' ctrlrange does.
+    Args: residual (T, 6) force N (0:3) and moment N·m (3:6, per 1 m of arm) at the root.
     """
     r = np.asarray(residual, dtype=float)
-    f = np.linalg.norm(r[:, 0:3], axis=-1)
-    mo = np.linalg.norm(r[:, 3:6], axis=-1)
-    return np.maximum(f, mo) / body_weight_n
+    return np.max(np.abs(r), axis=-1) / body_weight_n
 
 
 def accel_norm_m_s2(pos_m: np.ndarray, dt_s: float) -> np.ndarray:

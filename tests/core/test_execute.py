@@ -210,3 +210,23 @@ def test_draft_only_flags_a_draft_that_sinks_the_box(win, replay):
     assert m["phys/failure_class"] == "constraint_violation", m
     assert m["phys/penetration_max_cm"] > 3.0
     assert np.all(np.isfinite(jax.tree.leaves(frames)[0]))
+
+
+def test_strict_mode_bound_zero_applies_no_residual(win):
+    sa = win["sa"]
+    strict = dataclasses.replace(
+        sa,
+        residual_limit=jnp.zeros_like(sa.residual_limit),
+        root_kp=jnp.zeros_like(sa.root_kp),
+        root_kd=jnp.zeros_like(sa.root_kd),
+    )
+    units, _, _ = win["fns"].init_ff(strict, win["da"])
+    assert float(jnp.max(jnp.abs(units[:, 29:]))) == 0.0  # bound 0: the residual gets nothing
+    (j, _, fr), _ = _loss_grad(win, {"tau_ff": units, "ctrl": None}, strict)
+    assert float(jnp.max(jnp.abs(fr["tau"][:, 29:]))) == 0.0
+    assert np.isfinite(float(j))
+    assert m_res(win, fr) == 0.0
+
+
+def m_res(win, fr):
+    return _metrics(win, fr)["phys/root_residual_peak_bw"]
