@@ -13,12 +13,11 @@ from core.spec import BoxObstacle, SurfaceSpec, VariantSpec
 START_CLEAR_RADIUS_M = 0.30
 
 
-def _obstacle_extent(ob, base_dir) -> tuple[tuple[float, float, float, float], float]:
+def _obstacle_extent(ob, field: str, base_dir) -> tuple[tuple[float, float, float, float], float]:
     """(footprint rectangle, lowest z) of a box or mesh obstacle."""
     if isinstance(ob, BoxObstacle):
         return _box_xy_rect(ob), ob.position_m[2] - ob.size_m[2] / 2
-    i = "?"
-    lo, hi = mesh_bounds(resolve_mesh_path(ob.mesh, base_dir), ob.scale, f"scene.obstacles.{i}")
+    lo, hi = mesh_bounds(resolve_mesh_path(ob.mesh, base_dir), ob.scale, f"{field}.mesh")
     (x, y, z) = ob.position_m
     return (x + lo[0], x + hi[0], y + lo[1], y + hi[1]), z + lo[2]
 
@@ -85,14 +84,10 @@ def _start_clear(spec: VariantSpec, extents, problems: list[str]) -> None:
 def check_buildable(spec: VariantSpec, base_dir: str | Path = ".") -> None:
     """Raise BuildError listing every geometric contradiction in the spec."""
     problems: list[str] = []
-    extents = []
-    for i, ob in enumerate(spec.scene.obstacles):
-        try:
-            extents.append(_obstacle_extent(ob, base_dir))
-        except BuildError as exc:
-            raise BuildError(
-                [p.replace("scene.obstacles.?", f"scene.obstacles.{i}.mesh") for p in exc.problems]
-            ) from None
+    extents = [
+        _obstacle_extent(ob, f"scene.obstacles.{i}", base_dir)
+        for i, ob in enumerate(spec.scene.obstacles)
+    ]
     for field in ("pickup", "platform"):
         surf = getattr(spec.scene, field)
         _surface_vs_obstacles(field, surf, spec, extents, problems)

@@ -320,3 +320,28 @@ def test_pd_pose_hold_stands_without_residual(small_spec_data, worker):
     assert np.isfinite(d.qpos).all()
     assert d.qpos[2] == pytest.approx(sim.qpos_stand[2], abs=0.02)
     assert np.abs(d.qpos[sim.hinge_qpos_adr] - q_ref).max() < 0.05
+
+
+@pytest.mark.slow
+def test_grad_through_30_steps_of_the_built_model_is_finite(sim_small):
+    # measured on the 2-core CPU: compile 136-320 s (machine shared, load 6-11), 5.1 s per
+    # gradient,
+    # all 30 x 35 entries finite; the box rests on the pick-up surface, feet on the floor
+    import jax
+    import jax.numpy as jnp
+    from mujoco import mjx
+
+    m, mx = sim_small.mj_model, sim_small.mjx_model
+    d0 = mjx.put_data(m, _stand_data(sim_small))
+    a = sim_small.object_qpos_adr
+
+    def loss(ctrl):
+        def f(d, u):
+            return mjx.step(mx, d.replace(ctrl=u)), None
+
+        d, _ = jax.lax.scan(f, d0, ctrl)
+        return jnp.sum(d.qpos[a : a + 3] ** 2) + jnp.sum(d.qpos[:3] ** 2)
+
+    g = np.asarray(jax.jit(jax.grad(loss))(jnp.zeros((30, m.nu))))
+    assert np.isfinite(g).all()
+    assert np.abs(g).max() > 0
