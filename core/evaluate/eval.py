@@ -1,0 +1,176 @@
+"""`run_eval`: every method on the same sampled trials and seeds → Table 3, failures, Figs 2–4."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from core.evaluate.batch import BatchSettings
+from core.evaluate.trials import Trial, sample_trials
+from core.spec import SpecError, VariantSpec
+
+ALL_METHODS = ("draft-only", "pd-only", "exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
+
+
+def check_methods(methods: Sequence[str]) -> list[str]:
+    """Validated, de-duplicated method list (SpecError naming the allowed ones)."""
+    bad = [m for m in methods if m not in ALL_METHODS]
+    if bad or not methods:
+        raise SpecError([f"methods: {', '.join(bad) or '(none)'} not in {', '.join(ALL_METHODS)}"])
+    return list(dict.fromkeys(methods))
+
+
+def _prepare(trials: Sequence[Trial], seed: int, window, draft_fn, progress) -> tuple[list, list]:
+    """Jobs of the trials whose draft is feasible, and records of those that are not."""
+    from core.evaluate.prep import draft_for, make_job
+    from core.model import BuildError, build
+
+    jobs, infeasible = [], []
+    for t in trials:
+        label = {"seed": seed, "trial": t.index, "trial_seed": t.seed, "params": t.params}
+        try:
+            sim = build(t.spec)
+            draft = draft_for(sim, window, draft_fn)
+        except BuildError as err:
+            infeasible.append({**label, "reason": "; ".join(err.problems)})
+            continue
+        if not draft.feasible:
+            infeasible.append({**label, "reason": draft.reason})
+        else:
+            jobs.append(make_job(label, sim, draft))
+        if progress is not None:
+            progress({"stage": "draft", "seed": seed, "trial": t.index, "trials": len(trials)})
+    return jobs, infeasible
+
+
+def _execute(jobs, methods, ex, batch, progress, keep_arrays) -> tuple[dict, dict, dict]:
+    """Per method: per-job records (metrics + label), event signals, batch info."""
+    from core.evaluate.batched import run_jobs, score
+
+    records: dict[str, list] = {}
+    signals: dict[str, list] = {}
+    info: dict[str, Any] = {}
+    for m in methods:
+        outs, info[m] = run_jobs(jobs, m, ex, batch, progress)
+        records[m], signals[m] = [], []
+        for job, out in zip(jobs, outs, strict=True):
+            metrics, events = score(job, out)
+            rec = {
+                **job.label,
+                **metrics,
+                "executed": True,
+                "losses": out.losses,
+                "skipped_updates": out.skipped_updates,
+            }
+            if keep_arrays:
+                rec["arrays"] = {"qpos": out.frames["qpos"], "tau": out.tau}
+            records[m].append(rec)
+            signals[m].append(events)
+    return records, signals, info
+
+
+def run_eval(
+    spec: VariantSpec,
+    *,
+    trials: int,
+    seeds: int = 1,
+    methods: Sequence[str] = ("draft-only", "pd-only", "exechoi"),
+    out_dir: str | Path | None = None,
+    window: tuple[int | str, int] | None = None,
+    batch: BatchSettings | None = None,
+    progress: Callable[[dict], None] | None = None,
+    draft_fn: Callable[[Any], Any] | None = None,
+    keep_arrays: bool = False,
+) -> dict[str, Any]:
+    """Sample `trials` trials per seed (seeds spec.execution.seed + 0..seeds-1), run every
+    method on the same trials, aggregate Table 3; write table.md/json and Figs 2–4 if out_dir.
+
+    window: (start, frames) executes only that part of each draft (start: frame, draft event
+    or "grasp"), for CPU-sized runs. Returns a JSON-safe dict (plus "records" with arrays when
+    keep_arrays)."""
+    from core.evaluate import tables
+
+    methods = check_methods(methods)
+    if not 1 <= seeds <= 1000:
+        raise SpecError([f"seeds: must be 1..1000 (got {seeds})"])
+    t0 = time.perf_counter()
+    seed_list = [spec.execution.seed + k for k in range(seeds)]
+    jobs, infeasible = [], []
+    for s in seed_list:
+        j, inf = _prepare(sample_trials(spec, trials, s), s, window, draft_fn, progress)
+        jobs += j
+        infeasible += inf
+    t_prep = time.perf_counter() - t0
+    records, signals, info = (
+        _execute(jobs, methods, spec.execution, batch, progress, keep_arrays)
+        if jobs
+        else ({m: [] for m in methods}, {m: [] for m in methods}, {})
+    )
+    for m in methods:
+        records[m] += [
+            {**r, "phys/success": False, "phys/failure_class": "infeasible", "executed": False}
+            for r in infeasible
+        ]
+    horizon = int(jobs[0].da.qpos.shape[0]) - 1 if jobs else spec.execution.horizon
+    table = {
+        "title": f"Object-carrying results — {spec.name}",
+        "methods": methods,
+        "rows": {
+            m: tables.method_row({s: [r for r in records[m] if r["seed"] == s] for s in seed_list})
+            for m in methods
+        },
+        "failures": {m: tables.failure_breakdown(records[m]) for m in methods},
+        "scale": {
+            "trials": trials,
+            "seeds": seeds,
+            "horizon": horizon,
+            "substeps": spec.execution.substeps,
+            "iterations": spec.execution.iterations,
+            "window": list(window) if window else None,
+        },
+    }
+    settings = _settings(spec, seed_list, window, info, t_prep, time.perf_counter() - t0)
+    doc = {"table": table, "settings": settings, "infeasible": infeasible}
+    if out_dir is not None:
+        doc["files"] = write_eval(Path(out_dir), doc, records, signals)
+    from core.runner import _json_safe
+
+    out = _json_safe(doc)
+    if keep_arrays:
+        out["records"] = records
+    return out
+
+
+def _settings(spec, seed_list, window, info, t_prep, t_all) -> dict[str, Any]:
+    from core.runner import package_versions
+
+    return {
+        "spec_hash": spec.content_hash(),
+        "seeds": seed_list,
+        "trial_family": spec.trial_family.model_dump(mode="json"),
+        "execution": spec.execution.model_dump(mode="json"),
+        "window": window,
+        "batch": info,
+        "timings_s": {"prepare": round(t_prep, 2), "total": round(t_all, 2)},
+        "packages": package_versions(),
+    }
+
+
+def write_eval(out: Path, doc: dict, records: dict, signals: dict) -> list[str]:
+    """table.md, table.json (table + failures + per-trial metrics + settings), fig2–4 PNG."""
+    from core.evaluate import figures, tables
+    from core.runner import _json_safe
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "table.md").write_text(tables.render_md(doc["table"]))
+    per_trial = {
+        m: [{k: v for k, v in r.items() if k != "arrays"} for r in recs]
+        for m, recs in records.items()
+    }
+    body = _json_safe({**doc, "trials": per_trial})
+    (out / "table.json").write_text(json.dumps(body, indent=1, allow_nan=False))
+    pngs = figures.event_figures(out, signals)
+    return ["table.md", "table.json"] + [p.name for p in pngs]

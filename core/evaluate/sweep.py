@@ -1,0 +1,195 @@
+"""`run_sweep`: the draft held fixed, Module B re-executed over a mass × friction (× clearance)
+grid with randomised replays per cell → envelope.json and the Fig. 5 heatmap.
+
+Replays are randomised by their initial state: replay r of cell c draws, from the explicit PRNG
+SeedSequence([seed, c, r]), N(0, 0.01 rad) noise on every hinge angle and N(0, 5 mm) on the
+object's x, y (core.evaluate.prep); the execution seed is recorded per replay. A clearance offset
+δ moves the executed goal platform's top by δ (m) while the draft still places at the nominal
+height (scene.clearance_offset_m = δ is recorded in the cell spec).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from core.evaluate.batch import BatchSettings
+from core.spec import SpecError, VariantSpec, parse_spec
+
+MASS_RANGE_KG = (0.5, 60.0)
+FRICTION_RANGE = (0.05, 2.0)
+CLEARANCE_RANGE_M = (-0.1, 0.1)
+DEFAULT_FRICTION = (0.3, 1.2)  # friction range of `--friction N` (a count)
+
+
+def grid_axis(name: str, values: Sequence[float], lo: float, hi: float) -> list[float]:
+    """Validated axis values (SpecError naming the axis and its allowed range)."""
+    vals = [float(v) for v in values]
+    if not vals or len(vals) > 64:
+        raise SpecError([f"{name}: give 1..64 values (got {len(vals)})"])
+    bad = [v for v in vals if not (lo <= v <= hi) or not np.isfinite(v)]
+    if bad:
+        raise SpecError([f"{name}: {bad[0]} is outside the allowed range {lo}..{hi}"])
+    return vals
+
+
+def cell_spec(
+    spec: VariantSpec, mass_kg: float, friction: float, clearance_m: float
+) -> VariantSpec:
+    """The nominal spec with the object's mass and friction and the platform's top changed."""
+    data = spec.model_dump(mode="json")
+    data["object"].update(mass_kg=mass_kg, density_kg_m3=None, friction=friction)
+    data["scene"]["platform"]["height_m"] = spec.scene.platform.height_m + clearance_m
+    data["scene"]["clearance_offset_m"] = clearance_m
+    return parse_spec(json.loads(json.dumps(data)))
+
+
+def _jobs(spec, axes, replays, seed, window, draft_fn, progress) -> tuple[list, list, Any]:
+    """One job per (cell, replay), all executing the nominal draft."""
+    from core.evaluate.prep import draft_for, make_job, model_arrays
+    from core.execute.layout import make_draft_arrays
+    from core.model import build
+    from core.runner import Infeasible
+
+    sim0 = build(spec)
+    draft = draft_for(sim0, window, draft_fn)
+    if not draft.feasible:
+        raise Infeasible(draft.reason)
+    lay0, _ = model_arrays(sim0)
+    da = make_draft_arrays(sim0, lay0, draft)
+    cells, jobs = [], []
+    grid = [
+        (c, m, f)
+        for c in axes["clearance_offset_m"]
+        for m in axes["mass_kg"]
+        for f in axes["friction"]
+    ]
+    for ci, (c, m, f) in enumerate(grid):
+        sim = build(cell_spec(spec, m, f, c))
+        lay, sa = model_arrays(sim)
+        if lay.key() != lay0.key():
+            raise SpecError(
+                [
+                    f"sweep: cell mass={m} friction={f} clearance={c} changes the "
+                    "model's contact structure"
+                ]
+            )
+        cells.append({"mass_kg": m, "friction": f, "clearance_offset_m": c})
+        for r in range(replays):
+            key = np.random.default_rng(np.random.SeedSequence([seed, ci, r]))
+            label = {"cell": ci, "replay": r, "seed": int(key.integers(0, 2**31 - 1))}
+            jobs.append(make_job(label, sim, draft, key, (lay, sa), da))
+        if progress is not None:
+            progress({"stage": "build", "cell": ci + 1, "cells": len(grid)})
+    return cells, jobs, draft
+
+
+def run_sweep(
+    spec: VariantSpec,
+    *,
+    mass_kg: Sequence[float],
+    friction: Sequence[float],
+    clearance_m: Sequence[float] = (0.0,),
+    replays: int = 10,
+    method: str = "exechoi",
+    out_dir: str | Path | None = None,
+    window: tuple[int | str, int] | None = None,
+    batch: BatchSettings | None = None,
+    progress: Callable[[dict], None] | None = None,
+    draft_fn: Callable[[Any], Any] | None = None,
+) -> dict[str, Any]:
+    """Feasibility rate per grid cell (success under the §3.2 criteria over `replays` replays).
+
+    Returns a JSON-safe dict {"envelope": {...}, "files": [...]}; envelope["feasibility_rate"]
+    is indexed [clearance][mass][friction]."""
+    from core.evaluate.batched import run_jobs, score
+    from core.evaluate.eval import check_methods
+
+    method = check_methods([method])[0]
+    if not 1 <= replays <= 1000:
+        raise SpecError([f"replays: must be 1..1000 (got {replays})"])
+    axes = {
+        "mass_kg": grid_axis("mass", mass_kg, *MASS_RANGE_KG),
+        "friction": grid_axis("friction", friction, *FRICTION_RANGE),
+        "clearance_offset_m": grid_axis("clearance", clearance_m, *CLEARANCE_RANGE_M),
+    }
+    t0 = time.perf_counter()
+    seed = int(spec.execution.seed)
+    cells, jobs, draft = _jobs(spec, axes, replays, seed, window, draft_fn, progress)
+    t_prep = time.perf_counter() - t0
+    outs, info = run_jobs(jobs, method, spec.execution, batch, progress)
+    results = [score(j, o)[0] for j, o in zip(jobs, outs, strict=True)]
+    for ci, cell in enumerate(cells):
+        mine = [r for j, r in zip(jobs, results, strict=True) if j.label["cell"] == ci]
+        cell["replays"] = len(mine)
+        cell["successes"] = int(sum(bool(r["phys/success"]) for r in mine))
+        cell["feasibility_rate"] = cell["successes"] / max(len(mine), 1)
+        cell["failure_classes"] = dict(Counter(str(r["phys/failure_class"]) for r in mine))
+    shape = tuple(len(axes[k]) for k in ("clearance_offset_m", "mass_kg", "friction"))
+    rate = np.asarray([c["feasibility_rate"] for c in cells]).reshape(shape)
+    envelope = {
+        "axes": axes,
+        "axis_order": ["clearance_offset_m", "mass_kg", "friction"],
+        "feasibility_rate": rate.tolist(),
+        "cells": cells,
+        "complete": len(cells) == int(np.prod(shape)),
+        "settings": _settings(
+            spec, method, replays, seed, window, draft, info, t_prep, time.perf_counter() - t0
+        ),
+    }
+    doc = {"envelope": envelope}
+    if out_dir is not None:
+        doc["files"] = write_sweep(Path(out_dir), envelope, rate)
+    from core.runner import _json_safe
+
+    return _json_safe(doc)
+
+
+def _settings(spec, method, replays, seed, window, draft, info, t_prep, t_all) -> dict:
+    from core.evaluate.prep import HINGE_NOISE_RAD, OBJECT_NOISE_M
+    from core.runner import package_versions
+
+    return {
+        "method": method,
+        "replays": replays,
+        "seed": seed,
+        "spec_hash": spec.content_hash(),
+        "window": list(window) if window else None,
+        "horizon": len(draft.t_s) - 1,
+        "execution": spec.execution.model_dump(mode="json"),
+        "randomisation": {
+            "hinge_qpos_sigma_rad": HINGE_NOISE_RAD,
+            "object_xy_sigma_m": OBJECT_NOISE_M,
+            "prng": "numpy SeedSequence([seed, cell, replay])",
+        },
+        "clearance_offset": "executed platform top moved by δ; draft fixed",
+        "draft_fixed": True,
+        "batch": info,
+        "packages": package_versions(),
+        "timings_s": {"prepare": round(t_prep, 2), "total": round(t_all, 2)},
+    }
+
+
+def write_sweep(out: Path, envelope: dict, rate: np.ndarray) -> list[str]:
+    """envelope.json and one Fig. 5 heatmap per clearance offset."""
+    from core.evaluate.figures import heatmap
+    from core.runner import _json_safe
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "envelope.json").write_text(json.dumps(_json_safe(envelope), indent=1, allow_nan=False))
+    files = ["envelope.json"]
+    ax = envelope["axes"]
+    for k, c in enumerate(ax["clearance_offset_m"]):
+        name = (
+            "fig5_heatmap.png" if len(ax["clearance_offset_m"]) == 1 else f"fig5_heatmap_c{k}.png"
+        )
+        title = f"Feasibility ({envelope['settings']['method']}, clearance {c * 100:+.1f} cm)"
+        heatmap(out / name, rate[k], ax["mass_kg"], ax["friction"], title)
+        files.append(name)
+    return files

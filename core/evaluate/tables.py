@@ -1,0 +1,127 @@
+"""Table 3 of the paper (SR, Pen, Slip, Work: mean ± std over seeds) and failure breakdowns."""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+BASELINES = ("draft-only", "pd-only")
+LABELS = {
+    "draft-only": "Draft-only (A)",
+    "pd-only": "PD-only",
+    "exechoi": "ExecHOI (full)",
+    "no-pcrnn": "w/o PCRNN",
+    "no-bsnn": "w/o BSNN",
+    "no-lagbiopn": "w/o LagBioPN",
+    "no-limn": "w/o LiMN",
+}
+COLUMNS = (  # key in the table, metric key, header
+    ("sr", "phys/success", "SR ↑"),
+    ("pen_cm", "phys/penetration_max_cm", "Pen ↓ (cm)"),
+    ("slip_cm_s", "phys/slip_peak_cm_s", "Slip ↓ (cm/s)"),
+    ("work_kj", "phys/work_kj", "Work ↓ (kJ)"),
+    ("residual_peak_bw", "phys/root_residual_peak_bw", "Residual peak (BW)"),
+)
+FAILURE_ORDER = (
+    "none",
+    "object_drop",
+    "humanoid_fall",
+    "constraint_violation",
+    "timeout",
+    "diverged",
+    "infeasible",
+)
+
+
+def _mean_std(values: Sequence[float]) -> dict[str, float | None]:
+    v = np.asarray([x for x in values if x is not None and math.isfinite(x)], float)
+    if v.size == 0:
+        return {"mean": None, "std": None, "n": 0}
+    std = float(np.std(v, ddof=1)) if v.size > 1 else 0.0
+    return {"mean": float(np.mean(v)), "std": std, "n": int(v.size)}
+
+
+def seed_summary(records: Sequence[dict[str, Any]]) -> dict[str, float | None]:
+    """One seed's numbers: SR over all its trials (infeasible drafts count as failures), the
+    other columns as means over executed trials."""
+    out: dict[str, float | None] = {}
+    for key, metric, _ in COLUMNS:
+        if key == "sr":
+            out[key] = float(np.mean([bool(r.get(metric, False)) for r in records]))
+            continue
+        vals = [r[metric] for r in records if r.get("executed") and metric in r]
+        out[key] = float(np.mean(vals)) if vals else None
+    return out
+
+
+def method_row(by_seed: dict[int, list[dict[str, Any]]]) -> dict[str, Any]:
+    """mean ± std over seeds of each column, plus the per-seed values."""
+    seeds = {s: seed_summary(recs) for s, recs in sorted(by_seed.items())}
+    row = {key: _mean_std([seeds[s][key] for s in seeds]) for key, _, _ in COLUMNS}
+    row["per_seed"] = {str(s): v for s, v in seeds.items()}
+    return row
+
+
+def failure_breakdown(records: Sequence[dict[str, Any]]) -> dict[str, int]:
+    c = Counter(str(r.get("phys/failure_class", "infeasible")) for r in records)
+    return {k: int(c.get(k, 0)) for k in FAILURE_ORDER} | {
+        k: int(v) for k, v in c.items() if k not in FAILURE_ORDER
+    }
+
+
+def _fmt(cell: dict[str, Any], digits: int) -> str:
+    if cell["mean"] is None:
+        return "–"
+    return f"{cell['mean']:.{digits}f} ± {cell['std']:.{digits}f}"
+
+
+def render_md(table: dict[str, Any]) -> str:
+    """table.md: the paper's Table 3 layout, then the failure-class breakdown and the scale."""
+    heads = [h for _, _, h in COLUMNS]
+    lines = [
+        f"# {table['title']}",
+        "",
+        "| Method | " + " | ".join(heads) + " |",
+        "|---|" + "---|" * len(heads),
+    ]
+    digits = {"sr": 2, "pen_cm": 2, "slip_cm_s": 2, "work_kj": 2, "residual_peak_bw": 3}
+    groups = (
+        ("Baselines", [m for m in table["methods"] if m in BASELINES]),
+        ("Ablations", [m for m in table["methods"] if m not in BASELINES]),
+    )
+    for name, methods in groups:
+        if not methods:
+            continue
+        lines.append(f"| *{name}* |" + " |" * len(heads))
+        for m in methods:
+            row = table["rows"][m]
+            cells = [_fmt(row[k], digits[k]) for k, _, _ in COLUMNS]
+            lines.append(f"| {LABELS.get(m, m)} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "mean ± std over seeds; SR counts infeasible drafts as failures; Pen/Slip/Work "
+        "are means over executed trials (each trial ends at its first failure).",
+        "",
+        "## Failure classes (trials × seeds)",
+        "",
+    ]
+    classes = [
+        c for c in FAILURE_ORDER if any(table["failures"][m].get(c) for m in table["methods"])
+    ]
+    lines.append("| Method | " + " | ".join(classes) + " |")
+    lines.append("|---|" + "---|" * len(classes))
+    for m in table["methods"]:
+        counts = [str(table["failures"][m].get(c, 0)) for c in classes]
+        lines.append(f"| {LABELS.get(m, m)} | " + " | ".join(counts) + " |")
+    s = table["scale"]
+    lines += [
+        "",
+        f"Scale: {s['trials']} trials × {s['seeds']} seeds, H = {s['horizon']}, "
+        f"S = {s['substeps']}, R = {s['iterations']}, window = {s['window']}.",
+        "",
+    ]
+    return "\n".join(lines)
