@@ -71,7 +71,7 @@ def _startup(settings: Settings) -> ServiceState:
     url = settings.db_url()
     if settings.run_migrations:
         db.upgrade(url)
-    engine = db.make_engine(url)
+    engine = db.make_engine(url, busy_timeout_s=settings.db_busy_timeout_s)
     factory = db.session_factory(engine)
     keys = settings.bootstrap_keys()
     if keys:
@@ -156,6 +156,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     install_handlers(app)
+    app.state.retry_after_s = settings.retry_after_s
     from service import pages
     from service.routes import health, jobs, results
 

@@ -58,6 +58,24 @@ def install_key(s: Session, owner_name: str, key: str) -> None:
     s.flush()
 
 
+def revoke_key(s: Session, key_or_id: str) -> int:
+    """Revoke a key given in full ('exh_<id>_<secret>') or by its key id; the number of keys
+    newly revoked (0 when unknown or already revoked). A revoked key authenticates no more."""
+    from service.models import utcnow
+
+    parsed = _split(key_or_id)
+    key_id = parsed[0] if parsed else key_or_id
+    row = s.scalar(select(ApiKey).where(ApiKey.key_id == key_id, ApiKey.revoked_at.is_(None)))
+    if row is None and not parsed:  # a bootstrap key not in the exh_ form, given in full
+        hid = "h" + hash_secret(key_or_id)[:15]
+        row = s.scalar(select(ApiKey).where(ApiKey.key_id == hid, ApiKey.revoked_at.is_(None)))
+    if row is None:
+        return 0
+    row.revoked_at = utcnow()
+    s.flush()
+    return 1
+
+
 def authenticate(s: Session, key: str) -> Owner | None:
     """The owner of a valid, unrevoked key, else None (hash compared in constant time)."""
     parsed = _split(key)

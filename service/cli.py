@@ -111,6 +111,27 @@ def apikey_create(
     typer.echo(key)
 
 
+@key_app.command("revoke")
+def apikey_revoke(
+    key: str = typer.Argument(..., help="the key, or its key id (the part after 'exh_')"),
+    db: str = DB_OPT,
+) -> None:
+    """Revoke an API key: every later request with it gets 401."""
+    from service import db as dbm
+    from service.auth import revoke_key
+
+    url = _settings(database_url=db).db_url()
+    dbm.upgrade(url)
+    engine = dbm.make_engine(url)
+    with dbm.session_factory(engine)() as s, s.begin():
+        n = revoke_key(s, key.strip())
+    engine.dispose()
+    if n == 0:
+        typer.echo("key: no such active key (unknown or already revoked)", err=True)
+        raise typer.Exit(2)
+    typer.echo("revoked")
+
+
 def register(app: typer.Typer) -> None:
     app.command()(serve)
     app.command()(worker)

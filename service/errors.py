@@ -10,6 +10,8 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import DBAPIError
+from sqlalchemy.exc import TimeoutError as PoolTimeout
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from service.schemas import Problem
@@ -137,6 +139,20 @@ def install_handlers(app: FastAPI) -> None:
         errs = validation_errors(list(exc.errors()), skip_first=True)
         detail = "; ".join(f"{f}: {m}" for f, m in errs)
         return problem_response(422, detail, instance=request.url.path, errors=errs)
+
+    @app.exception_handler(DBAPIError)
+    @app.exception_handler(PoolTimeout)
+    async def _database(request: Request, exc: Exception) -> JSONResponse:
+        # A terminated connection (invalidated; the pool reconnects on the next checkout),
+        # a locked SQLite file past its busy timeout or an exhausted pool: retry, not a 500.
+        log.warning("database unavailable on %s: %s", request.url.path, str(exc)[:200])
+        retry_s = str(getattr(request.app.state, "retry_after_s", 2))
+        return problem_response(
+            503,
+            "database temporarily unavailable (busy or reconnecting); retry",
+            instance=request.url.path,
+            headers={"Retry-After": retry_s},
+        )
 
     @app.exception_handler(Exception)
     async def _unhandled(request: Request, exc: Exception) -> JSONResponse:

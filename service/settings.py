@@ -32,6 +32,9 @@ class Settings(BaseSettings):
     job_timeout_s: float = Field(
         3600.0, gt=1.0, le=7 * 86400.0, description="a run longer than this fails as timeout [s]"
     )
+    db_busy_timeout_s: float = Field(
+        30.0, ge=0.0, le=600.0, description="SQLite: wait this long for a locked file, then 503"
+    )
     sse_poll_s: float = Field(0.25, gt=0.01, le=10.0)
     run_migrations: bool = Field(True, description="alembic upgrade head at start-up")
 

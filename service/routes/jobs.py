@@ -10,6 +10,7 @@ import anyio
 from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from sqlalchemy import func, select
+from sqlalchemy.exc import DBAPIError
 
 from service.deps import OwnerDep, StateDep
 from service.errors import problem_responses
@@ -171,7 +172,11 @@ async def stream_job_events(
         since, quiet_s = start, 0.0
         yield "retry: 1000\n\n"
         while True:
-            rows, done = await anyio.to_thread.run_sync(_fetch, since)
+            try:
+                rows, done = await anyio.to_thread.run_sync(_fetch, since)
+            except DBAPIError:  # connection terminated / DB busy: the stream waits and retries
+                await anyio.sleep(max(state.settings.sse_poll_s, 0.5))
+                continue
             for seq, type_, data in rows:
                 yield _sse(seq, type_, {**data, "job_id": str(job_id), "seq": seq, "type": type_})
                 since = seq

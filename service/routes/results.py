@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import base64
+import re
 import uuid
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from sqlalchemy import select
 from sqlalchemy.orm import Session
@@ -112,6 +113,51 @@ def get_job_trajectory(
             },
         )
     return JSONResponse({"job_id": str(job_id), "sha256": a.sha256, "arrays": npz_to_json(data)})
+
+
+ARTIFACT_TYPES = ("application/json", "application/x-npz", "image/png", "image/svg+xml",
+                  "text/html", "application/octet-stream")  # fmt: skip
+
+
+@router.get(
+    "/jobs/{job_id}/artifacts/{name}",
+    operation_id="get_job_artifact",
+    tags=["jobs"],
+    responses={
+        200: {
+            "description": "One stored artifact by its exact name (as listed in the result); "
+            "always sent as an attachment",
+            "content": {t: {} for t in ARTIFACT_TYPES},
+        },
+        **problem_responses(401, 404, 422),
+    },
+)
+def get_job_artifact(
+    job_id: uuid.UUID,
+    name: Annotated[str, Path(min_length=1, max_length=255)],
+    state: StateDep,
+    owner: OwnerDep,
+) -> Response:
+    """Names are looked up in the database (no file system is involved), so `..` and
+    separators can only miss: 404."""
+    with state.factory() as s:
+        get_owned(s, owner, job_id)
+        a = s.scalars(
+            select(Artifact).where(Artifact.job_id == job_id, Artifact.name == name)
+        ).first()
+        if a is None:
+            raise ApiError(404, f"job {job_id} has no artifact named {name[:80]!r}")
+        data, media_type, sha = unpack(a), a.media_type, a.sha256
+    filename = re.sub(r"[^A-Za-z0-9._-]", "_", name)
+    return Response(
+        data,
+        media_type=media_type,
+        headers={
+            "Content-Disposition": f'attachment; filename="{filename}"',
+            "X-Content-Type-Options": "nosniff",
+            "ETag": f'"{sha}"',
+        },
+    )
 
 
 @router.get(
