@@ -22,6 +22,9 @@ from core.draft.track import correct_frame, limb_table
 from core.draft.types import Draft
 
 
+UNTARGETED_DECAY = 0.9  # per frame
+
+
 def _infeasible(sim, t, reason: str, goal, goal_quat, diag: dict) -> Draft:
     m = sim.mj_model
     k = len(t)
@@ -58,7 +61,7 @@ def _correct_all(sim, tl) -> tuple[np.ndarray, np.ndarray]:
     errs = np.zeros(len(tl.x_local))
     a = sim.object_qpos_adr
     prev_delta = np.zeros(m.nq)
-    limb_adr = np.concatenate(list(tab.qadr.values()))
+    limb_adr = np.concatenate([[0, 1, 2], *tab.qadr.values()])  # root translation + limbs
     for k, x in enumerate(tl.x_local):
         q = world_qpos(sim, tl.frame[k], x, sim.qpos_stand)
         q[a : a + 3], q[a + 3 : a + 7] = tl.box_pos[k], tl.box_quat[k]
@@ -67,8 +70,12 @@ def _correct_all(sim, tl) -> tuple[np.ndarray, np.ndarray]:
         targets = {n: (tl.feet_pos[k, i], rz(float(tl.feet_yaw[k, i])) @ foot_rot[i])
                    for i, n in enumerate(("l_foot", "r_foot"))}  # fmt: skip
         if tl.palm_active[k]:
-            targets["l_palm"] = (tl.palm_pos[k, 0], tl.palm_rot[k, 0])
-            targets["r_palm"] = (tl.palm_pos[k, 1], tl.palm_rot[k, 1])
+            free = tl.palm_free[k]
+            targets["l_palm"] = (tl.palm_pos[k, 0], None if free else tl.palm_rot[k, 0])
+            targets["r_palm"] = (tl.palm_pos[k, 1], None if free else tl.palm_rot[k, 1])
+        for limb, adr in tab.qadr.items():  # an untargeted limb eases back to its nominal
+            if limb not in targets:
+                q[adr] = nominal[adr] + UNTARGETED_DECAY * prev_delta[adr]
         out[k], errs[k] = correct_frame(m, d, tab, q, targets)
         prev_delta = out[k] - nominal
     return out, errs
@@ -124,7 +131,7 @@ def make_draft(sim, *, horizon: int | None = None) -> Draft:
     except (Infeasible, HorizonTooShort) as exc:
         diag["draft_s"] = time.perf_counter() - t_start
         return _infeasible(sim, t, str(exc), goal, goal_quat, diag)
-    tl = build_timeline(t, sp, keys, info["grasp"], tp, steps, sim, facts)
+    tl = build_timeline(t, sp, keys, info["grasp"], tp, steps, sim, facts, info["free_palms"])
     qpos, track_err = _correct_all(sim, tl)
     qvel = _qvel(sim.mj_model, qpos, dt)
     events = {k: int(np.ceil(v / dt - 1e-9)) for k, v in tl.events_s.items()}

@@ -17,10 +17,11 @@ IK_ITERS = 40
 FOOT_POS_W, FOOT_ROT_W = 30000.0, 1000.0
 PALM_POS_W, PALM_ROT_W = 30000.0, 300.0
 CLEAR_MARGIN_M, CLEAR_W = 0.015, 3000.0
+LIMIT_MARGIN_RAD = 0.06  # keyframes keep off the joint limits: slack for the per-frame correction
 
 # posture priors (target rad, weight) for the lift keyframes by technique
 TECHNIQUE_PRIOR = {
-    "squat": {"lumbar_flex": (0.1, 3.0), "knee_flex": (1.6, 0.02), "torso_up": 1.0},
+    "squat": {"lumbar_flex": (0.1, 3.0), "knee_flex": (1.4, 0.5), "torso_up": 3.0},
     "stoop": {"lumbar_flex": (0.9, 0.02), "knee_flex": (0.15, 3.0), "torso_up": 0.0},
     "free": {"lumbar_flex": (0.45, 0.3), "knee_flex": (0.8, 0.3), "torso_up": 0.2},
 }
@@ -110,8 +111,9 @@ class Keyframer:
         on_foot = [body_of[g] in foot_bodies for g in self.facts.humanoid_geoms]
         floor = np.array([0.0 if f else 1.0 for f in on_foot])  # soles stand on the floor
         rng = hinge_ranges_rad(self.sim)
-        lo = np.concatenate([[-10, -10, 0.2, -np.pi, -np.pi, -np.pi], rng[:, 0]])
-        hi = np.concatenate([[10, 10, 2.5, np.pi, np.pi, np.pi], rng[:, 1]])
+        margin = np.minimum(LIMIT_MARGIN_RAD, 0.25 * (rng[:, 1] - rng[:, 0]))
+        lo = np.concatenate([[-10, -10, 0.2, -np.pi, -np.pi, -np.pi], rng[:, 0] + margin])
+        hi = np.concatenate([[10, 10, 2.5, np.pi, np.pi, np.pi], rng[:, 1] - margin])
         post_t, post_w = np.zeros(29), np.full(29, 0.02)
         for j, nm in enumerate(self.sim.hinge_names):
             if any(s in nm for s in ("bend", "twist", "abd", "_rot", "inv", "dev")):
@@ -143,6 +145,8 @@ class Keyframer:
         pb["pos_target"][2:4], pb["pos_w"][2:4] = palm_pos, PALM_POS_W
         pb["rot_target"][2:4] = palm_rot
         pb["rot_w"][2:4] = [0.1 * PALM_ROT_W if full_rot else 0.0, 0.0, PALM_ROT_W]
+        if full_rot is None:  # free hands (withdrawn after release): position only
+            pb["rot_w"][2:4] = 0.0
         pb["load_mass"] = np.array(load_kg)
 
     def solve(self, pb: dict, x0: np.ndarray) -> tuple[np.ndarray, dict]:

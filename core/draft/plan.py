@@ -10,7 +10,7 @@ import numpy as np
 from core.draft.facts import BodyFacts
 from core.draft.frames import mat_quat, point_to_world, rz
 
-TOE_GAP_M = 0.05  # toes stay this far before a surface's front edge
+TOE_GAP_M = 0.08  # toes stay this far before a surface's front edge (room for the knees)
 LIFT_CLEAR_M = 0.05  # the box rises straight up this far before moving toward the body
 PLACE_CLEAR_M = 0.05  # ... and passes this far above the platform before lowering
 PALM_OPEN_M = 0.04  # pre-grasp / release palm offset outward from the box faces

@@ -18,7 +18,8 @@ from core.draft.keyframes import TECHNIQUE_PRIOR, UPRIGHT_PRIOR, Keyframer, x_fr
 from core.draft.plan import FOOT_LIFT_M, PALM_OPEN_M, Infeasible, TaskPlan
 
 SITE_TOL_M = 0.02  # a keyframe whose feet or palms miss by more is unreachable
-WITHDRAW_AHEAD_M = 0.0  # withdrawn palms: this far ahead of the sole centres
+WITHDRAW_AHEAD_M = 0.10  # withdrawn palms: this far ahead of the sole centres
+GRASP_NEAR_SHARE = 0.4  # palm centres this share of the half depth toward the worker
 PALMS = ("l_palm", "r_palm")
 
 
@@ -51,14 +52,19 @@ def stand_local(sim) -> np.ndarray:
 
 
 def grasp_faces(tp: TaskPlan) -> tuple[np.ndarray, np.ndarray]:
-    """Palm contact points on the box (box frame) for (left, right) palms: the centres of the
-    two faces on the worker's left and right at the pick-up stance, and their box axis."""
+    """Palm contact points on the box (box frame) for (left, right) palms: on the two faces on
+    the worker's left and right at the pick-up stance, mid-height, GRASP_NEAR_SHARE of the
+    half depth toward the worker; and the faces' box axis."""
     box_rot = quat_rot(tp.box_quat)
     left = box_rot.T @ (rz(float(tp.pick_frame[2])) @ np.array([0.0, 1.0, 0.0]))
     a = int(np.argmax(np.abs(left)))
     face = np.zeros((2, 3))
     face[0, a] = np.sign(left[a]) * tp.box_half[a]
     face[1, a] = -face[0, a]
+    # grip nearer the worker's edge of the side faces (shorter reach over the surface)
+    back = box_rot.T @ (rz(float(tp.pick_frame[2])) @ np.array([-1.0, 0.0, 0.0]))
+    b = int(np.argmax(np.abs(back)))
+    face[:, b] = np.sign(back[b]) * GRASP_NEAR_SHARE * tp.box_half[b]
     return face, np.array(a)
 
 
@@ -130,9 +136,14 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
     lift_box = tp.box0 + np.array([0, 0, 0.05])
     x = run("lift", pick, lift_box, rot0, palms(lift_box, rot0), True, mass, lift_prior, x)
     carry_box = pick_carry_box(tp)
-    x = run("carry", pick, carry_box, rot0, palms(carry_box, rot0), True, mass, UPRIGHT_PRIOR, x)
+    rise_box = 0.5 * (lift_box + carry_box)
+    x = run("rise", pick, rise_box, rot0, palms(rise_box, rot0), True, mass, lift_prior, x)
+    # upright keyframes start from the stand pose (from the lift pose LM stays crouched)
+    x = run("carry", pick, carry_box, rot0, palms(carry_box, rot0), True, mass, UPRIGHT_PRIOR,
+            stand)  # fmt: skip
     arrive = tp.place_via[0]
-    x = run("carry_end", place, arrive, rot1, palms(arrive, rot1), True, mass, UPRIGHT_PRIOR, x)
+    x = run("carry_end", place, arrive, rot1, palms(arrive, rot1), True, mass, UPRIGHT_PRIOR,
+            stand)  # fmt: skip
     for i, p in enumerate(tp.place_via[1:]):
         x = run(f"place_{i}", place, p, rot1, palms(p, rot1), True, mass, UPRIGHT_PRIOR, x)
     x = run("release", place, tp.goal, rot1, palms(tp.goal, rot1, PALM_OPEN_M), True, 0.0,
@@ -143,10 +154,16 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
     local = point_to_local(place, back[0])
     local[:, 0] = min(local[:, 0].min(), tp.foot_local[:, 0].mean() + WITHDRAW_AHEAD_M)
     local[:, 2] += 0.03
-    run("withdraw", place, tp.goal, rot1, (point_to_world(place, local), back[1]), True, 0.0,
+    free_palms = {"withdraw": point_to_world(place, local)}
+    x = run("withdraw", place, tp.goal, rot1, (free_palms["withdraw"], back[1]), None, 0.0,
+            UPRIGHT_PRIOR, x)  # fmt: skip
+    # lower: hands straight down behind the platform edge, below its top, before hanging
+    local[:, 2] = min(local[:, 2].min() - 0.2, 0.45 * sim.stature_m)
+    free_palms["lower"] = point_to_world(place, local)
+    run("lower", place, tp.goal, rot1, (free_palms["lower"], back[1]), None, 0.0,
         UPRIGHT_PRIOR, x)  # fmt: skip
     keys["stand"] = stand
-    return keys, {"grasp": grasp, "keyframes": report}
+    return keys, {"grasp": grasp, "keyframes": report, "free_palms": free_palms}
 
 
 def pick_carry_box(tp: TaskPlan) -> np.ndarray:

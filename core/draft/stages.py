@@ -9,9 +9,9 @@ import numpy as np
 STAGES = ("approach", "reach", "grasp_lift", "carry", "place", "release", "retreat")
 WALK_STAGES = ("approach", "carry")
 # nominal durations of the manipulation stages (s), scaled together to fill the horizon
-MANIP_NOMINAL_S = {"reach": 1.0, "grasp_lift": 1.6, "place": 1.6, "release": 0.5, "retreat": 1.2}
+MANIP_NOMINAL_S = {"reach": 1.0, "grasp_lift": 1.6, "place": 1.4, "release": 0.4, "retreat": 1.6}
 MANIP_SCALE_RANGE = (0.6, 1.6)
-MIN_WALK_S = 0.4  # a walk stage shorter than this (no steps needed) is a pause
+MIN_WALK_S = 0.3  # a walk stage shorter than this (no steps needed) is a pause
 
 
 @dataclass(frozen=True)

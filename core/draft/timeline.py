@@ -17,7 +17,9 @@ from core.draft.stages import StagePlan
 BLEND_WINDOW_S = 0.3
 GRASP_CLOSE_SHARE = 0.25  # share of grasp_lift spent closing the palms onto the faces
 LIFT_CLEAR_SHARE = 0.5
+RISE_SHARE = 0.75  # the box is halfway from the lift to the carry pose here
 PLACE_SETTLE_SHARE = 0.85  # the box reaches the goal here; the rest of `place` is a settle
+RETREAT_SHARES = (0.45, 0.75)  # withdraw, lower keyframes (share of the retreat)
 RAISE_SPAN = (0.25, 0.70)  # share of the carry over which the box rises to clear the platform
 
 
@@ -32,7 +34,8 @@ class Timeline:
     box_quat: np.ndarray  # (K, 4)
     palm_pos: np.ndarray  # (K, 2, 3) targets (valid where palm_active)
     palm_rot: np.ndarray  # (K, 2, 3, 3)
-    palm_active: np.ndarray  # (K,) bool: palms constrained (grasp_lift .. release)
+    palm_active: np.ndarray  # (K,) bool: palms constrained (grasp_lift .. retreat's lower)
+    palm_free: np.ndarray  # (K,) bool: palm orientation free (withdrawing after release)
     palms_on: np.ndarray  # (K,) 0/1 palm contact (grasp .. release)
     events_s: dict[str, float]
     gait: dict
@@ -50,14 +53,14 @@ def _segments(t, sp: StagePlan, keys, n_place: int, walk_offset) -> list[np.ndar
             "approach": [(0, "stand"), (1, "stand")],
             "reach": [(0, "stand"), (1, "pregrasp")],
             "grasp_lift": [(0, "pregrasp"), (GRASP_CLOSE_SHARE, "grasp"),
-                           (LIFT_CLEAR_SHARE, "lift"), (1, "carry")],
+                           (LIFT_CLEAR_SHARE, "lift"), (RISE_SHARE, "rise"), (1, "carry")],
             "carry": [(0, "carry"), (r0, "carry"), (r1, "carry_end"), (1, "carry_end")],
             "place": [(0, "carry_end")]
             + [((i + 1) * PLACE_SETTLE_SHARE / n_place, f"place_{i}") for i in range(n_place)]
             + [(1, last)],
             "release": [(0, last), (1, "release")],
-            "retreat": [(0, "release"), (min(0.4, 0.5 / dur), "withdraw"),
-                        (min(1.0, 1.2 / dur), "stand")],
+            "retreat": [(0, "release"), (RETREAT_SHARES[0], "withdraw"),
+                        (RETREAT_SHARES[1], "lower"), (1.0, "stand")],
         }[name]  # fmt: skip
         kt = np.array([a + s * dur for s, _ in seq])
         x = via_spline(t, kt, np.array([keys[k] for _, k in seq]))
@@ -75,15 +78,17 @@ def _box_path(t, sp: StagePlan, tp: TaskPlan, walk) -> tuple[np.ndarray, np.ndar
     t_clear = g0 + LIFT_CLEAR_SHARE * (g1 - g0)
     t_place = p0 + PLACE_SETTLE_SHARE * (p1 - p0)
     carry_box = point_to_world(tp.pick_frame, tp.carry_local)
-    lift = np.array([tp.box0, tp.box0 + np.array([0.0, 0.0, 0.05]), carry_box])
-    box = via_spline(t, np.array([t_grasp, t_clear, g1]), lift)
+    lift_box = tp.box0 + np.array([0.0, 0.0, 0.05])
+    lift = np.array([tp.box0, lift_box, 0.5 * (lift_box + carry_box), carry_box])
+    t_rise = g0 + RISE_SHARE * (g1 - g0)
+    box = via_spline(t, np.array([t_grasp, t_clear, t_rise, g1]), lift)
     rot0 = quat_rot(tp.box_quat)
     yaw = np.where(t > c0, walk.frame[:, 2] - tp.pick_frame[2], 0.0)
     yaw = np.where(t > c1, tp.turn_rad, yaw)
     # during the walk the box rides with the stance frame (and the pelvis sway/drop), rising
     # over RAISE_SPAN to pass above the platform edge
     ramp = minjerk((t - (c0 + RAISE_SPAN[0] * (c1 - c0))) / (np.ptp(RAISE_SPAN) * (c1 - c0)))
-    local = tp.carry_local + walk.offset
+    local = tp.carry_local + walk.offset * np.array([1.0, 1.0, 0.0])  # sways, does not drop
     local[:, 2] += tp.raise_m * ramp
     sel = (t > c0) & (t <= c1)
     for k in np.nonzero(sel)[0]:
@@ -96,8 +101,8 @@ def _box_path(t, sp: StagePlan, tp: TaskPlan, walk) -> tuple[np.ndarray, np.ndar
     return box, quat, {"lift_onset": t_grasp, "placement": t_place}
 
 
-def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan, sim,
-                   facts) -> Timeline:  # fmt: skip
+def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan, sim, facts,
+                   free_palms: dict) -> Timeline:  # fmt: skip
     c0, _ = sp.span("carry")
     drop = walk_drop_m(facts.leg_length_m, steps.step_length_m) if steps.swings else 0.0
     walk = sample_walk(t, c0, steps, tp.foot_local, drop)
@@ -115,7 +120,18 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
     close = 1.0 - minjerk((t - g0) / (t_grasp - g0))
     open_ = minjerk((t - r0) / (r1 - r0))
     palm_pos = palm_pos - (PALM_OPEN_M * (close + open_))[:, None, None] * normal
-    active = (t >= g0) & (t <= r1)
+    # retreat: open palms follow a Cartesian path back over the worker's side of the edge and
+    # down (release -> withdraw -> lower), free in orientation, before the arms hang
+    t0_, t1_ = sp.span("retreat")
+    kt = np.array(
+        [r1, t0_ + RETREAT_SHARES[0] * (t1_ - t0_), t0_ + RETREAT_SHARES[1] * (t1_ - t0_)]
+    )
+    end = int(np.searchsorted(t, r1, side="right"))
+    path = np.array([palm_pos[max(end - 1, 0)], free_palms["withdraw"], free_palms["lower"]])
+    sel = t > r1
+    palm_pos[sel] = via_spline(t[sel], kt, path.reshape(3, -1)).reshape(-1, 2, 3)
+    palm_free = t > r1
+    active = (t >= g0) & (t <= kt[-1])
     palms_on = ((t >= t_grasp) & (t < r0)).astype(float)
     ev["release"] = r0
     gait = {"carry": {"step_length_m": steps.step_length_m,
@@ -123,4 +139,4 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
                       "pivot_steps": steps.n_turn_steps, "turn_deg": float(np.degrees(tp.turn_rad)),
                       "steps": walk.steps}}  # fmt: skip
     return Timeline(x_local, walk.frame, walk.feet_pos, walk.feet_yaw, walk.feet_on, box,
-                    box_quat, palm_pos, palm_rot, active, palms_on, ev, gait)  # fmt: skip
+                    box_quat, palm_pos, palm_rot, active, palm_free, palms_on, ev, gait)  # fmt: skip

@@ -23,6 +23,8 @@ TOL_M = 2e-5
 ROT_WEIGHT_M = 0.1  # 1 rad of orientation error counts as 10 cm
 DAMPING = 1e-4
 KNEE_MIN_RAD = 0.05
+MAX_STEP = 0.1  # rad (m for the root) per iteration
+ROOT_W = 0.3  # column weight of the root translation in the correction
 
 
 @dataclass(frozen=True)
@@ -46,7 +48,7 @@ def limb_table(sim, ranges_rad: np.ndarray) -> LimbTable:
     return LimbTable(**out)
 
 
-AXIS_W = {"foot": (1.0, 1.0, 1.0), "palm": (0.1, 0.0, 1.0)}  # palms: normal (z) first
+AXIS_W = {"foot": (1.5, 1.5, 1.5), "palm": (0.1, 0.0, 1.0)}  # soles flat; palms: normal (z)
 
 
 def _rot_err(cur: np.ndarray, tgt: np.ndarray, w) -> np.ndarray:
@@ -63,8 +65,9 @@ def correct_frame(
     q: np.ndarray,
     targets: dict[str, tuple[np.ndarray, np.ndarray]],
 ) -> tuple[np.ndarray, float]:
-    """Damped least squares on each targeted limb's own 6 hinges (limbs are independent given
-    the root and trunk). targets: limb -> (position (3,), rotation (3, 3)).
+    """Weighted damped least squares on the targeted limbs' hinges plus the root translation
+    (weight ROOT_W: the pelvis shifts, e.g. lowers, only where the limbs alone cannot reach),
+    trunk and root rotation held. targets: limb -> (position (3,), rotation (3, 3)).
     Returns (corrected qpos, worst position error m)."""
     q = q.copy()
     d.qpos[:] = q
@@ -75,6 +78,13 @@ def correct_frame(
         if limb.endswith("foot") and off > TOL_M:
             a = tab.qadr[limb][3]
             q[a] = max(q[a], KNEE_MIN_RAD)
+    limbs = list(targets)
+    cols = np.concatenate([[0, 1, 2], *[tab.dadr[n] for n in limbs]])
+    qadr = np.concatenate([[0, 1, 2], *[tab.qadr[n] for n in limbs]])
+    lo = np.concatenate([[-np.inf] * 3, *[tab.lo[n] for n in limbs]])
+    hi = np.concatenate([[np.inf] * 3, *[tab.hi[n] for n in limbs]])
+    w = np.ones(len(cols))
+    w[:3] = ROOT_W
     jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     worst = 0.0
     for _ in range(MAX_ITERS):
@@ -82,18 +92,23 @@ def correct_frame(
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         worst = 0.0
+        rows, errs = [], []
         for limb, (pos, rot) in targets.items():
             s = tab.site_id[limb]
             e_p = pos - d.site_xpos[s]
-            e_r = _rot_err(d.site_xmat[s].reshape(3, 3), rot, AXIS_W[limb[2:]])
+            if rot is None:  # position only
+                e_r = np.zeros(3)
+            else:
+                e_r = _rot_err(d.site_xmat[s].reshape(3, 3), rot, AXIS_W[limb[2:]])
             worst = max(worst, float(np.linalg.norm(e_p)))
             mujoco.mj_jacSite(m, d, jp, jr, s)
-            cols = tab.dadr[limb]
-            jac = np.vstack([jp[:, cols], ROT_WEIGHT_M * jr[:, cols]])
-            err = np.concatenate([e_p, ROT_WEIGHT_M * e_r])
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + DAMPING * np.eye(6), err)
-            a = tab.qadr[limb]
-            q[a] = np.clip(q[a] + dq, tab.lo[limb], tab.hi[limb])
+            rows += [jp[:, cols], (0.0 if rot is None else ROT_WEIGHT_M) * jr[:, cols]]
+            errs += [e_p, ROT_WEIGHT_M * e_r]
         if worst < TOL_M:
             break
+        jac, err = np.vstack(rows), np.concatenate(errs)
+        jw = jac * w
+        dq = w * (jw.T @ np.linalg.solve(jw @ jw.T + DAMPING * np.eye(len(err)), err))
+        dq *= min(1.0, MAX_STEP / max(float(np.abs(dq).max()), 1e-12))  # no wild DLS steps
+        q[qadr] = np.clip(q[qadr] + dq, lo, hi)
     return q, worst
