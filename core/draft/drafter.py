@@ -21,7 +21,6 @@ from core.draft.timeline import build_timeline
 from core.draft.track import correct_frame, limb_table
 from core.draft.types import Draft
 
-
 UNTARGETED_DECAY = 0.9  # per frame
 
 

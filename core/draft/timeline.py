@@ -101,6 +101,28 @@ def _box_path(t, sp: StagePlan, tp: TaskPlan, walk) -> tuple[np.ndarray, np.ndar
     return box, quat, {"lift_onset": t_grasp, "placement": t_place}
 
 
+def _palm_path(t, sp: StagePlan, box, box_quat, grasp, t_grasp: float, free_palms: dict):
+    """Palm targets: palm-in-box poses on the box path, opened by PALM_OPEN_M before the grasp
+    and during release; in the retreat the open palms follow a Cartesian path back over the
+    worker's side of the surface edge and down (release -> withdraw -> lower), orientation
+    free, before the arms hang. Returns (pos (K,2,3), rot (K,2,3,3), active, free)."""
+    box_rot = np.array([quat_rot(q) for q in box_quat])
+    palm_pos = box[:, None, :] + np.einsum("kij,pj->kpi", box_rot, grasp["rel_pos"])
+    palm_rot = np.einsum("kij,pjl->kpil", box_rot, grasp["rel_rot"])
+    g0, _ = sp.span("grasp_lift")
+    r0, r1 = sp.span("release")
+    close = 1.0 - minjerk((t - g0) / (t_grasp - g0))
+    open_ = minjerk((t - r0) / (r1 - r0))
+    palm_pos = palm_pos - (PALM_OPEN_M * (close + open_))[:, None, None] * palm_rot[:, :, :, 2]
+    a, b = sp.span("retreat")
+    kt = np.array([r1, a + RETREAT_SHARES[0] * (b - a), a + RETREAT_SHARES[1] * (b - a)])
+    end = int(np.searchsorted(t, r1, side="right"))
+    path = np.array([palm_pos[max(end - 1, 0)], free_palms["withdraw"], free_palms["lower"]])
+    sel = t > r1
+    palm_pos[sel] = via_spline(t[sel], kt, path.reshape(3, -1)).reshape(-1, 2, 3)
+    return palm_pos, palm_rot, (t >= g0) & (t <= kt[-1]), t > r1
+
+
 def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan, sim, facts,
                    free_palms: dict) -> Timeline:  # fmt: skip
     c0, _ = sp.span("carry")
@@ -110,33 +132,29 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
     w = blend_weights(t, sp.bounds_s, np.full(len(sp.names) - 1, BLEND_WINDOW_S))
     x_local = np.einsum("kn,nkd->kd", w, np.array(segs))
     box, box_quat, ev = _box_path(t, sp, tp, walk)
-    box_rot = np.array([quat_rot(q) for q in box_quat])
-    palm_pos = box[:, None, :] + np.einsum("kij,pj->kpi", box_rot, grasp["rel_pos"])
-    palm_rot = np.einsum("kij,pjl->kpil", box_rot, grasp["rel_rot"])
-    normal = palm_rot[:, :, :, 2]
-    g0, _ = sp.span("grasp_lift")
-    r0, r1 = sp.span("release")
     t_grasp = ev["lift_onset"]
-    close = 1.0 - minjerk((t - g0) / (t_grasp - g0))
-    open_ = minjerk((t - r0) / (r1 - r0))
-    palm_pos = palm_pos - (PALM_OPEN_M * (close + open_))[:, None, None] * normal
-    # retreat: open palms follow a Cartesian path back over the worker's side of the edge and
-    # down (release -> withdraw -> lower), free in orientation, before the arms hang
-    t0_, t1_ = sp.span("retreat")
-    kt = np.array(
-        [r1, t0_ + RETREAT_SHARES[0] * (t1_ - t0_), t0_ + RETREAT_SHARES[1] * (t1_ - t0_)]
-    )
-    end = int(np.searchsorted(t, r1, side="right"))
-    path = np.array([palm_pos[max(end - 1, 0)], free_palms["withdraw"], free_palms["lower"]])
-    sel = t > r1
-    palm_pos[sel] = via_spline(t[sel], kt, path.reshape(3, -1)).reshape(-1, 2, 3)
-    palm_free = t > r1
-    active = (t >= g0) & (t <= kt[-1])
+    palm_pos, palm_rot, active, free = _palm_path(t, sp, box, box_quat, grasp, t_grasp,
+                                                  free_palms)  # fmt: skip
+    r0, _ = sp.span("release")
     palms_on = ((t >= t_grasp) & (t < r0)).astype(float)
     ev["release"] = r0
     gait = {"carry": {"step_length_m": steps.step_length_m,
                       "cadence_steps_s": steps.cadence_steps_s,
                       "pivot_steps": steps.n_turn_steps, "turn_deg": float(np.degrees(tp.turn_rad)),
                       "steps": walk.steps}}  # fmt: skip
-    return Timeline(x_local, walk.frame, walk.feet_pos, walk.feet_yaw, walk.feet_on, box,
-                    box_quat, palm_pos, palm_rot, active, palm_free, palms_on, ev, gait)  # fmt: skip
+    return Timeline(
+        x_local,
+        walk.frame,
+        walk.feet_pos,
+        walk.feet_yaw,
+        walk.feet_on,
+        box,
+        box_quat,
+        palm_pos,
+        palm_rot,
+        active,
+        free,
+        palms_on,
+        ev,
+        gait,
+    )
