@@ -345,3 +345,50 @@ def test_grad_through_30_steps_of_the_built_model_is_finite(sim_small):
     g = np.asarray(jax.jit(jax.grad(loss))(jnp.zeros((30, m.nu))))
     assert np.isfinite(g).all()
     assert np.abs(g).max() > 0
+
+
+def test_palm_box_contacts_agree_with_mujoco_c(small_spec_data, mjx_step):
+    # A 5 kg box squeezed between the hanging palms (1 mm into each palm), left to slide:
+    # exercises the two box-box palm pairs in both engines. Same scene structure as
+    # sim_small, so the jitted step is reused (no retrace).
+    from mujoco import mjx
+
+    probe = build(parse_spec(small_spec_data))
+    m = probe.mj_model
+    d = _stand_data(probe)
+    gap_m = d.site("l_palm").xpos[1] - d.site("r_palm").xpos[1]
+    data = {**small_spec_data, "object": {"size_m": [0.2, gap_m + 0.002, 0.2], "mass_kg": 5.0}}
+    sim = build(parse_spec(data))
+    m = sim.mj_model
+    d = _stand_data(sim)
+    a = sim.object_qpos_adr
+    d.qpos[a : a + 3] = 0.5 * (d.site("l_palm").xpos + d.site("r_palm").xpos)
+    mujoco.mj_forward(m, d)
+    dx = mjx.put_data(m, d)
+    q_ref, adr = sim.qpos_stand[sim.hinge_qpos_adr], sim.hinge_qpos_adr
+    palms = {sim.geom_ids["l_palm_geom"], sim.geom_ids["r_palm_geom"]}
+    oid = sim.geom_ids["object_geom"]
+    # measured: qpos agree to ~1e-5 while the box slides out of the palms (4 steps); at step 5
+    # MuJoCo C finds a transient palm-edge contact MJX's box-box does not, and the box's
+    # orientation departs (0.05 after 10 steps) — the known box-box difference (#2356)
+    for k in range(4):
+        d.ctrl[:29] = np.clip(sim.kp * (q_ref - d.qpos[adr]), -sim.torque_limit, sim.torque_limit)
+        u = np.clip(
+            sim.kp * (q_ref - np.asarray(dx.qpos)[adr]), -sim.torque_limit, sim.torque_limit
+        )
+        dx = mjx_step(sim.mjx_model, dx.replace(ctrl=dx.ctrl.at[:29].set(u)))
+        mujoco.mj_step(m, d)
+        np.testing.assert_allclose(np.asarray(dx.qpos), d.qpos, atol=3 * QPOS_TOL)
+        if k == 0:  # the squeeze is still on: 4 contacts per palm in both engines
+            c_palm = sorted(
+                c.dist
+                for c in d.contact[: d.ncon]
+                if {c.geom1, c.geom2} & palms and oid in (c.geom1, c.geom2)
+            )
+            j_palm = sorted(
+                v
+                for (g1, g2, _), v in _mjx_contacts(sim, dx).items()
+                if {g1, g2} & palms and oid in (g1, g2)
+            )
+            assert len(c_palm) == len(j_palm) == 8
+    np.testing.assert_allclose(j_palm, c_palm, atol=DIST_TOL)
