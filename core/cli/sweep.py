@@ -28,17 +28,25 @@ def sweep_cmd(
 ) -> None:
     """Feasibility envelope: rate of successful executions per grid cell (paper Fig. 5)."""
     from core.evaluate.args import parse_axis
-    from core.evaluate.sweep import DEFAULT_FRICTION, run_sweep
+    from core.evaluate.sweep import (
+        CLEARANCE_RANGE_M,
+        DEFAULT_FRICTION,
+        FRICTION_RANGE,
+        MASS_RANGE_KG,
+        grid_axis,
+        run_sweep,
+    )
 
     spec, win, batch = prepare(spec_path, iterations, window, batch_size, no_shard, timeout_s)
     problems, axes = [], {}
-    for name, text, rng in (
-        ("mass", mass, spec.trial_family.mass_kg),
-        ("friction", friction, DEFAULT_FRICTION),
-        ("clearance", clearance, (-0.02, 0.02)),
+    for name, text, rng, allowed in (
+        ("mass", mass, spec.trial_family.mass_kg, MASS_RANGE_KG),
+        ("friction", friction, DEFAULT_FRICTION, FRICTION_RANGE),
+        ("clearance", clearance, (-0.02, 0.02), CLEARANCE_RANGE_M),
     ):
         try:
-            axes[name] = parse_axis(name, text, tuple(rng))
+            vals = parse_axis(name, text, tuple(rng), allow_count=name != "clearance")
+            axes[name] = grid_axis(name, vals, *allowed)
         except SpecError as exc:
             problems += exc.problems
     if problems:

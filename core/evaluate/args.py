@@ -21,11 +21,14 @@ def parse_window(text: str | None) -> tuple[int | str, int] | None:
     return s, n
 
 
-def parse_axis(name: str, text: str, default_range: tuple[float, float]) -> list[float]:
-    """Grid values: a count N (N points evenly over default_range), "LO:HI:N", or "a,b,c"."""
+def parse_axis(
+    name: str, text: str, default_range: tuple[float, float], allow_count: bool = True
+) -> list[float]:
+    """Grid values: a count N (N points evenly over default_range; only where allow_count),
+    "LO:HI:N", or "a,b,c"."""
     t = text.strip()
     try:
-        if t.isdigit():
+        if allow_count and t.isdigit():
             n = int(t)
             if not 1 <= n <= 64:
                 raise SpecError([f"--{name}: a count must be 1..64 (got {n})"])

@@ -75,7 +75,7 @@ def call_with_timeout(fn: Callable[[], Any], timeout_s: float | None, what: str)
     th.join(timeout_s)
     if th.is_alive():
         raise BatchTimeout(
-            f"{what}: batched call did not return within {timeout_s:.0f} s on "
+            f"{what}: batched call did not return within {timeout_s:g} s on "
             f"{jax.default_backend()} (known JAX 0.10.2 CPU hang of vmapped MJX, DESIGN.md "
             "pitfalls); rerun pinned to one core (taskset -c 0) or with a smaller batch"
         )

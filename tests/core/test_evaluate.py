@@ -1,0 +1,140 @@
+"""core.evaluate on real MJX physics: trial generator, batched == unbatched, sharded ==
+unsharded (2 XLA host devices), eval and sweep files, bad input.
+
+Physics runs share one shape (a 24-frame window of each draft starting two frames after both
+palms close on the box, R = 2, batch 2), so each batched graph compiles once per session.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+WINDOW = ("grasp", 24)
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def spec(nominal_path):
+    from core.spec import load_spec
+
+    return load_spec(nominal_path).with_execution(iterations=2)
+
+
+def _png(path) -> bool:
+    return path.is_file() and path.read_bytes()[:8] == PNG_MAGIC and path.stat().st_size > 2000
+
+
+# ---- trial generator (host only) -------------------------------------------------------
+
+
+def test_trials_are_reproducible_and_prefix_stable(spec):
+    from core.evaluate.trials import sample_trials
+
+    a = sample_trials(spec, 6, seed=3)
+    b = sample_trials(spec, 6, seed=3)
+    c = sample_trials(spec, 6, seed=4)
+    assert [t.spec.canonical_json() for t in a] == [t.spec.canonical_json() for t in b]
+    assert [t.seed for t in a] == [t.seed for t in b]
+    assert all(x.spec.content_hash() != y.spec.content_hash() for x, y in zip(a, c, strict=True))
+    # trial i depends only on (seed, i): the first 3 of 6 are the 3 of a sample of 3
+    assert [t.params for t in sample_trials(spec, 3, seed=3)] == [t.params for t in a[:3]]
+    assert len({t.spec.content_hash() for t in a}) == 6
+
+
+def test_trials_lie_in_the_family_and_have_consistent_box_inertia(spec):
+    from core.evaluate.trials import box_inertia_kgm2, sample_trials
+    from core.model import build
+
+    fam = spec.trial_family
+    trials = sample_trials(spec, 40, seed=0)
+    for t in trials:
+        p, s = t.params, t.spec
+        assert fam.mass_kg[0] <= s.object.mass_kg <= fam.mass_kg[1]
+        assert fam.size_scale[0] <= p["size_scale"] <= fam.size_scale[1]
+        np.testing.assert_allclose(
+            s.object.size_m, np.asarray(spec.object.size_m) * p["size_scale"]
+        )
+        assert fam.speed_m_s[0] <= s.task.transport_speed_m_s <= fam.speed_m_s[1]
+        d0 = np.subtract(s.scene.pickup.position_m, spec.scene.pickup.position_m)
+        d1 = np.subtract(s.scene.platform.position_m, spec.scene.platform.position_m)
+        assert np.linalg.norm(d0) <= fam.start_jitter_m + 1e-12
+        assert np.linalg.norm(d1) <= fam.goal_jitter_m + 1e-12
+        assert s.execution.seed == t.seed
+        vol = float(np.prod(s.object.size_m))
+        assert math.isclose(p["density_kg_m3"] * vol, s.object.mass_kg, rel_tol=1e-12)
+    masses = [t.spec.object.mass_kg for t in trials]
+    assert max(masses) - min(masses) > 0.5 * (fam.mass_kg[1] - fam.mass_kg[0])  # spread, not stuck
+    # the built model carries the sampled mass and the uniform box's inertia, e.g. 12 kg,
+    # 0.3 × 0.3 × 0.3 m: I = 12 (0.09 + 0.09) / 12 = 0.18 kg m² about each axis
+    np.testing.assert_allclose(box_inertia_kgm2(12.0, (0.3, 0.3, 0.3)), [0.18] * 3)
+    for t in trials[:3]:
+        sim = build(t.spec)
+        b = sim.body_ids["object"]
+        assert math.isclose(sim.mj_model.body_mass[b], t.spec.object.mass_kg, rel_tol=1e-6)
+        np.testing.assert_allclose(
+            sim.mj_model.body_inertia[b], t.params["inertia_kgm2"], rtol=1e-6
+        )
+
+
+def test_bad_counts_and_axes_name_the_field(spec):
+    from core.evaluate.args import parse_axis, parse_window
+    from core.evaluate.sweep import run_sweep
+    from core.evaluate.trials import sample_trials
+    from core.spec import SpecError
+
+    with pytest.raises(SpecError, match=r"trials: must be 1\.\.100000"):
+        sample_trials(spec, 0)
+    with pytest.raises(SpecError, match=r"mass: 100.0 is outside the allowed range 0.5\.\.60"):
+        run_sweep(spec, mass_kg=[100.0], friction=[0.5], replays=1)
+    with pytest.raises(SpecError, match="methods: magic not in"):
+        run_sweep(spec, mass_kg=[10.0], friction=[0.5], replays=1, method="magic")
+    with pytest.raises(SpecError, match="--window: expected START:FRAMES"):
+        parse_window("grasp")
+    assert parse_axis("mass", "3", (5.0, 25.0)) == [5.0, 15.0, 25.0]
+    assert parse_axis("friction", "0.2:0.6:3", (0, 1)) == [0.2, 0.4, 0.6]
+
+
+def test_cli_bad_sweep_input_exits_2_with_one_line_per_problem(nominal_path, tmp_path):
+    cmd = [sys.executable, "-c", "from core.cli import main; main()", "sweep", str(nominal_path),
+           "--mass", "100,5", "--friction", "x,y", "--out", str(tmp_path)]  # fmt: skip
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip() and "warp" not in ln]
+    assert lines == [
+        f"{nominal_path}: mass: 100.0 is outside the allowed range 0.5..60.0",
+        f"{nominal_path}: --friction: expected N, LO:HI:N or a,b,c (got 'x,y')",
+    ]
+    assert not (tmp_path / "envelope.json").exists()
+
+
+def test_batched_call_timeout_fails_loudly():
+    from core.evaluate.batch import BatchTimeout, call_with_timeout
+
+    t = time.perf_counter()
+    with pytest.raises(BatchTimeout, match=r"did not return within 0.5 s.*taskset -c 0"):
+        call_with_timeout(lambda: time.sleep(30), 0.5, "probe")
+    assert time.perf_counter() - t < 5
+    assert call_with_timeout(lambda: np.ones(3), 5.0, "ok").sum() == 3
+
+
+def test_cell_spec_moves_mass_friction_and_platform(spec):
+    from core.evaluate.prep import model_arrays
+    from core.evaluate.sweep import cell_spec
+    from core.model import build
+
+    s = cell_spec(spec, 22.0, 0.4, 0.02)
+    assert s.object.mass_kg == 22.0 and s.object.friction == 0.4
+    assert math.isclose(s.scene.platform.height_m, spec.scene.platform.height_m + 0.02)
+    assert s.scene.clearance_offset_m == 0.02
+    sim = build(s)
+    lay, sa = model_arrays(sim)
+    # the perturbed numbers are leaves of the traced model (so a batch can vmap over them)
+    assert math.isclose(float(sa.m.body_mass[sim.body_ids["object"]]), 22.0, rel_tol=1e-6)
+    grip = np.asarray(sa.friction)[np.asarray(lay.grip_slots)]
+    np.testing.assert_allclose(grip, 0.4, rtol=1e-6)
