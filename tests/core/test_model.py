@@ -279,7 +279,6 @@ def test_variants_share_one_compiled_graph(sim_small, small_spec_data):
     # a 5th-percentile woman, a bigger box and a higher platform: same scene structure, so
     # the jitted function must not retrace (workers reuse compiled graphs across jobs)
     import jax
-    from mujoco import mjx
 
     data = {
         **small_spec_data,
@@ -291,10 +290,15 @@ def test_variants_share_one_compiled_graph(sim_small, small_spec_data):
         },
     }
     other = build(parse_spec(data))
-    kin = jax.jit(mjx.kinematics)
+    # the jit cache key is the model's tree structure incl. its static numpy fields, so a
+    # trivial function of the model shows a retrace as well as mjx.step would (cheaply)
+    fn = jax.jit(lambda mx: mx.body_mass.sum())
     for sim in (sim_small, other):
-        kin(sim.mjx_model, mjx.make_data(sim.mjx_model))
-    assert kin._cache_size() == 1
+        fn(sim.mjx_model)
+    assert fn._cache_size() == 1
+    assert jax.tree_util.tree_structure(sim_small.mjx_model) == jax.tree_util.tree_structure(
+        other.mjx_model
+    )
 
 
 @pytest.mark.parametrize(
