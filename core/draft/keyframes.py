@@ -144,6 +144,8 @@ class Keyframer:
     def set_palms(pb: dict, palm_pos, palm_rot, full_rot: bool, load_kg: float) -> None:
         pb["pos_target"][2:4], pb["pos_w"][2:4] = palm_pos, PALM_POS_W
         pb["rot_target"][2:4] = palm_rot
+        # the palm normal; holding the box (full_rot) also loosely the roll about it (the wrists
+        # lack forearm pronation: a rigid palm-in-box orientation is often out of reach)
         pb["rot_w"][2:4] = [0.1 * PALM_ROT_W if full_rot else 0.0, 0.0, PALM_ROT_W]
         if full_rot is None:  # free hands (withdrawn after release): position only
             pb["rot_w"][2:4] = 0.0

@@ -19,7 +19,7 @@ from core.draft.plan import FOOT_LIFT_M, PALM_OPEN_M, Infeasible, TaskPlan
 
 SITE_TOL_M = 0.02  # a keyframe whose feet or palms miss by more is unreachable
 WITHDRAW_AHEAD_M = 0.10  # withdrawn palms: this far ahead of the sole centres
-GRASP_NEAR_SHARE = 0.4  # palm centres this share of the half depth toward the worker
+GRASP_NEAR_SHARE = 0.0  # palm centres this share of the half depth toward the worker
 PALMS = ("l_palm", "r_palm")
 
 
@@ -143,7 +143,7 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
             stand)  # fmt: skip
     arrive = tp.place_via[0]
     x = run("carry_end", place, arrive, rot1, palms(arrive, rot1), True, mass, UPRIGHT_PRIOR,
-            stand)  # fmt: skip
+            x)  # fmt: skip
     for i, p in enumerate(tp.place_via[1:]):
         x = run(f"place_{i}", place, p, rot1, palms(p, rot1), True, mass, UPRIGHT_PRIOR, x)
     x = run("release", place, tp.goal, rot1, palms(tp.goal, rot1, PALM_OPEN_M), True, 0.0,

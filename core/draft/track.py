@@ -48,7 +48,7 @@ def limb_table(sim, ranges_rad: np.ndarray) -> LimbTable:
     return LimbTable(**out)
 
 
-AXIS_W = {"foot": (1.5, 1.5, 1.5), "palm": (0.1, 0.0, 1.0)}  # soles flat; palms: normal (z)
+AXIS_W = {"foot": (1.5, 1.5, 1.5), "palm": (0.1, 0.0, 1.0)}  # soles flat; palm normals
 
 
 def _rot_err(cur: np.ndarray, tgt: np.ndarray, w) -> np.ndarray:

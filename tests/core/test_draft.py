@@ -152,19 +152,32 @@ def test_higher_platform_raises_hands(nominal, variant):
     assert z1 - z0 > 0.3
 
 
+def _trunk_inclination_rad(sim, q) -> float:
+    """Angle of the torso's long axis from vertical (the ergonomic trunk flexion angle)."""
+    import mujoco
+
+    data = mujoco.MjData(sim.mj_model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(sim.mj_model, data)
+    return float(np.arccos(np.clip(data.xmat[sim.body_ids["torso"]].reshape(3, 3)[2, 2], -1, 1)))
+
+
 def test_stoop_vs_squat_posture_at_lift_onset(nominal, variant):
+    # At lift onset the squat bends the knees, the stoop keeps them straighter and flexes the
+    # trunk more: as a trunk angle from vertical (hips + lumbar) and at the lumbar joint.
     (sim, sq), (_, st) = nominal, variant
-    names = sim.hinge_names
-    adr = dict(zip(names, sim.hinge_qpos_adr, strict=True))
+    adr = dict(zip(sim.hinge_names, sim.hinge_qpos_adr, strict=True))
 
     def angles(d):
         q = d.qpos[d.events["lift_onset"]]
-        return q[adr["lumbar_flex"]], 0.5 * (q[adr["l_knee_flex"]] + q[adr["r_knee_flex"]])
+        knee = 0.5 * (q[adr["l_knee_flex"]] + q[adr["r_knee_flex"]])
+        return _trunk_inclination_rad(sim, q), q[adr["lumbar_flex"]], knee
 
-    trunk_sq, knee_sq = angles(sq)
-    trunk_st, knee_st = angles(st)
+    incl_sq, lumbar_sq, knee_sq = angles(sq)
+    incl_st, lumbar_st, knee_st = angles(st)
     assert knee_sq > knee_st + 0.3
-    assert trunk_st > trunk_sq + 0.2
+    assert incl_st > incl_sq + 0.2
+    assert lumbar_st > lumbar_sq
 
 
 def test_unreachable_platform_is_infeasible(nominal_data):
@@ -211,3 +224,74 @@ def test_cli_exit_codes_and_files(tmp_path, nominal, nominal_data):
     doc = json.loads((tmp_path / "o3" / "draft.json").read_text())
     assert doc["stages"][0]["name"] == "approach"
     assert "max_foot_skate_m_s" in doc["diagnostics"]
+
+
+def _yaw(q) -> float:
+    """Heading of the root (its x axis projected on the floor), rad."""
+    w, x, y, z = q[3:7]
+    return float(np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+
+
+def test_layout_faces_pickup_turns_and_faces_platform(nominal):
+    # Nominal scene: pick-up spans x 0.35..0.85, platform x 1.90..2.50. The worker stands
+    # between them facing the pick-up (-x, yaw pi) until the lift, turns with pivot steps and
+    # faces the platform (+x, yaw 0) when placing; the root quaternion carries the yaw.
+    _, d = nominal
+    lift, place = d.events["lift_onset"], d.events["placement"]
+    assert abs(np.cos(_yaw(d.qpos[0])) + 1) < 0.05 and abs(np.cos(_yaw(d.qpos[lift])) + 1) < 0.05
+    assert abs(np.cos(_yaw(d.qpos[place])) - 1) < 0.05
+    assert 0.85 < d.qpos[0, 0] < 1.90 and 0.85 < d.qpos[place, 0] < 1.90
+    gait = d.diagnostics["gait"]["carry"]
+    assert gait["pivot_steps"] >= 3 and abs(abs(gait["turn_deg"]) - 180) < 1e-6
+    steps = np.array(gait["steps"])  # [foot, t_off, t_on, x, y, z, yaw]
+    last_yaw = {0: np.pi, 1: np.pi}  # both feet start facing -x
+    for foot, *_, yaw in steps:
+        turn = (yaw - last_yaw[int(foot)] + np.pi) % (2 * np.pi) - np.pi
+        assert abs(turn) <= np.radians(60) + 1e-9
+        last_yaw[int(foot)] = yaw
+    # during the pivot, the planted feet stay at hip width (sole centres 0.1-0.3 m apart)
+    n_turn = gait["pivot_steps"]
+    for i in range(1, n_turn):
+        a, b = steps[i - 1, 3:5], steps[i, 3:5]
+        assert 0.1 < np.linalg.norm(a - b) < 0.3
+
+
+def test_goal_pose_is_level(nominal):
+    import mujoco
+
+    _, d = nominal
+    r = np.zeros(9)
+    mujoco.mju_quat2Mat(r, d.goal_quat)
+    assert r[8] > np.cos(np.radians(1.0))  # box z axis vertical (the turn only yaws it)
+
+
+def test_fk_matches_mujoco_kinematics(nominal):
+    # core/draft/fk.py (the IK's JAX kinematics) against MuJoCo C mj_kinematics at random
+    # configurations: random root pose and hinge angles inside their ranges (float32: 1e-4 m).
+    import jax
+    import mujoco
+
+    from core.draft.fk import fk_model, forward_kinematics
+
+    sim, _ = nominal
+    m = sim.mj_model
+    tree, params = fk_model(m)
+    fk = jax.jit(lambda q: forward_kinematics(tree, params, q))
+    rng = np.random.default_rng(0)
+    d = mujoco.MjData(m)
+    for _ in range(4):
+        q = sim.qpos_stand.copy()
+        q[0:3] = rng.uniform(-1, 1, 3)
+        quat = rng.normal(size=4)
+        q[3:7] = quat / np.linalg.norm(quat)
+        hinge = [j for j in range(m.njnt) if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_HINGE]
+        for j in hinge:
+            q[m.jnt_qposadr[j]] = rng.uniform(m.jnt_range[j, 0], m.jnt_range[j, 1])
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        out = fk(q)
+        np.testing.assert_allclose(np.asarray(out["xpos"]), d.xpos, atol=1e-4)
+        np.testing.assert_allclose(np.asarray(out["xmat"]).reshape(-1, 9), d.xmat, atol=1e-4)
+        np.testing.assert_allclose(np.asarray(out["site_xpos"]), d.site_xpos, atol=1e-4)
+        np.testing.assert_allclose(np.asarray(out["geom_xpos"]), d.geom_xpos, atol=1e-4)
+        np.testing.assert_allclose(np.asarray(out["xipos"]), d.xipos, atol=1e-4)
