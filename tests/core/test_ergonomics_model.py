@@ -23,6 +23,10 @@ def stoop(nominal_path):
     m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)  # gravity moment only
     i_flex = sim.hinge_names.index("lumbar_flex")
     qpos = np.tile(sim.qpos_stand, (N, 1))
+    # qpos_stand leans ~2.5 deg at the ankles (COM over the feet); score an exactly upright
+    # body instead so the expected angles are exact: root unrotated, every hinge at zero
+    qpos[:, 3:7] = (1.0, 0.0, 0.0, 0.0)
+    qpos[:, sim.hinge_qpos_adr] = 0.0
     qpos[1:, sim.hinge_qpos_adr[i_flex]] = np.radians(45.0)
     kp = np.zeros((N, 4, 3))
     tau = np.zeros((N - 1, m.nu))
