@@ -38,7 +38,7 @@ _create_body = {
     openapi_extra=_create_body,
     responses={
         202: {"description": "Accepted (or an Idempotency-Key replay of the same request)"},
-        **problem_responses(401, 413, 422, 429),
+        **problem_responses(400, 401, 413, 422, 429),
     },
 )
 async def create_job(
@@ -126,6 +126,18 @@ def cancel_job(job_id: uuid.UUID, state: StateDep, owner: OwnerDep) -> JobPublic
         return job_public(get_owned(s, owner, job_id))
 
 
+SSE_EVENT = {
+    "type": "object",
+    "description": "One server-sent event (the stream is a sequence of these)",
+    "properties": {
+        "id": {"type": "string", "description": "event sequence number"},
+        "event": {"type": "string", "description": "queued, running, progress, ... succeeded"},
+        "data": {"type": "string", "description": "JSON: the event data, job_id, seq, type"},
+        "retry": {"type": "integer"},
+    },
+}
+
+
 def _sse(seq: int, type_: str, data: dict) -> str:
     return f"id: {seq}\nevent: {type_}\ndata: {json.dumps(data, allow_nan=False)}\n\n"
 
@@ -138,7 +150,7 @@ def _sse(seq: int, type_: str, data: dict) -> str:
         200: {
             "description": "Server-sent events: `id` is the event sequence number; the stream "
             "ends after the job's terminal event. Resume with Last-Event-ID.",
-            "content": {"text/event-stream": {"schema": {"type": "string"}}},
+            "content": {"text/event-stream": {"schema": SSE_EVENT}},
         },
         **problem_responses(401, 404, 422),
     },

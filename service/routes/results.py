@@ -219,7 +219,7 @@ def get_job_report(job_id: uuid.UUID, state: StateDep, owner: OwnerDep) -> HTMLR
             "format=csv / Accept: text/csv)",
             "content": {"text/csv": {}},
         },
-        **problem_responses(401, 404, 409, 413, 422),
+        **problem_responses(400, 401, 404, 409, 413, 422),
     },
 )
 def create_comparison(

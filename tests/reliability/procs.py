@@ -18,7 +18,7 @@ from typing import Any
 from sqlalchemy import func, select
 
 from service.models import TERMINAL, Job, JobEvent, ResultRow
-from tests.service.conftest import make_settings
+from tests.service.conftest import KEYS, make_settings
 
 ROOT = Path(__file__).resolve().parents[2]
 FAST = {  # short leases so the faults play out in seconds
@@ -159,3 +159,22 @@ def auth_header() -> dict[str, str]:
     from tests.service.conftest import ALICE_KEY
 
     return {"Authorization": f"Bearer {ALICE_KEY}"}
+
+
+@contextmanager
+def served_http(tmp_path: Path, **env: str) -> Iterator[tuple[str, int, Any]]:
+    """A real `exechoi serve` (uvicorn, no workers) on loopback over a SQLite file:
+    (host, port, session factory on the same file)."""
+    from bench.bench_load import start_server
+    from service import db
+
+    url = f"sqlite:///{tmp_path / 'http.db'}"
+    db.upgrade(url)
+    engine = db.make_engine(url)
+    keys = {"EXECHOI_API_KEYS": KEYS, **env}
+    try:
+        with start_server(tmp_path, url, 0, keys) as base:
+            host, port = base.removeprefix("http://").split(":")
+            yield host, int(port), db.session_factory(engine)
+    finally:
+        engine.dispose()
