@@ -25,7 +25,7 @@ TECHNIQUE_PRIOR = {
     "stoop": {"lumbar_flex": (0.9, 0.02), "knee_flex": (0.15, 3.0), "torso_up": 0.0},
     "free": {"lumbar_flex": (0.45, 0.3), "knee_flex": (0.8, 0.3), "torso_up": 0.2},
 }
-UPRIGHT_PRIOR = {"lumbar_flex": (0.05, 1.0), "knee_flex": (0.1, 0.3), "torso_up": 0.5}
+UPRIGHT_PRIOR = {"lumbar_flex": (0.05, 2.0), "knee_flex": (0.1, 0.3), "torso_up": 2.0}
 
 
 def x_from_qpos(sim, q: np.ndarray) -> np.ndarray:

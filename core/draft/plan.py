@@ -15,6 +15,7 @@ LIFT_CLEAR_M = 0.05  # the box rises straight up this far before moving toward t
 PLACE_CLEAR_M = 0.05  # ... and passes this far above the platform before lowering
 PALM_OPEN_M = 0.04  # pre-grasp / release palm offset outward from the box faces
 REACH_MARGIN_M = 0.10  # hands must reach this far above the placement height
+CARRY_GAP_M = 0.06  # carried box: gap between its near face and the chest
 FOOT_LIFT_M = 0.001  # planted soles 1 mm into the floor (the stand pose has them 2 mm in)
 
 
@@ -116,7 +117,7 @@ def task_plan(sim, f: BodyFacts, box0, box_quat, goal) -> TaskPlan:
     if abs(turn) > np.pi - 1e-6:
         turn = np.pi  # a half-turn goes CCW (as footsteps.plan_steps does)
     place[2] = pick[2] + turn
-    ahead = foot_local[:, 0].mean() + f.toe_ahead_m * 0.3 + f.torso_radius_m + 0.06 + half[0]
+    ahead = f.torso_radius_m + CARRY_GAP_M + half[0]  # box near face CARRY_GAP_M off the chest
     carry_z = max(0.56 * sim.stature_m, box0[2] + LIFT_CLEAR_M + 0.1)
     carry_local = np.array([ahead, 0.0, carry_z])
     above = goal[2] + PLACE_CLEAR_M
