@@ -2,7 +2,18 @@
 
 The worker imports core.runner lazily, inside the spawned process, so the HTTP process never
 loads JAX. Progress callbacks heartbeat the lease, append job events and read the cancel flag;
-`should_stop` turns that flag into the runner's Cancelled at its next iteration.
+`should_stop` turns that flag into the runner's Cancelled at its next iteration; the job itself
+is finished as `cancelled` at the first heartbeat that sees the flag (the runner may only poll
+should_stop between iterations), and the run's late result is then discarded by the fence.
+
+A database error in the loop (connection terminated, SQLite busy) is logged and retried with
+backoff; it never ends the worker.
+
+Test-only fault injection (off unless set): EXECHOI_FAULT_INJECT=
+  crash_after_progress  the worker process SIGKILLs itself right after recording the first
+                        progress event of a job (a worker that crashes on every attempt);
+  nan_result            after a real run returns, one metric and one array of its Result are
+                        set to NaN (a forced numerical divergence of a real result).
 """
 
 from __future__ import annotations
@@ -19,6 +30,7 @@ import traceback
 import uuid
 from typing import Any
 
+from sqlalchemy.exc import DBAPIError
 from sqlalchemy.orm import Session, sessionmaker
 
 from service.db import make_engine, session_factory
@@ -37,6 +49,17 @@ from service.queue import (
 )
 
 log = logging.getLogger("exechoi.worker")
+FAULT_ENV = "EXECHOI_FAULT_INJECT"
+FAULTS = frozenset({"", "crash_after_progress", "nan_result"})
+DB_RETRY_S = (0.5, 1.0, 2.0, 4.0, 8.0)
+
+
+def fault_injected() -> str:
+    """The test-only fault named by EXECHOI_FAULT_INJECT ('' = none, the default)."""
+    fault = os.environ.get(FAULT_ENV, "").strip()
+    if fault not in FAULTS:
+        raise ValueError(f"{FAULT_ENV}: must be one of {sorted(FAULTS - {''})} (got {fault!r})")
+    return fault
 
 
 def new_worker_id() -> str:
@@ -57,6 +80,8 @@ class _Lease:
         self._t0 = time.monotonic()
         self.cancel = False
         self.lost = False
+        self.finished = False  # the job was finished here (cancelled at a heartbeat)
+        self.fault = fault_injected()
         self._last_event = 0.0
         self._last_stage: Any = None
         self._stop = threading.Event()
@@ -90,14 +115,37 @@ class _Lease:
         os._exit(70)
 
     def _touch(self, progress: dict[str, Any] | None) -> None:
-        if self.lost:
+        if self.lost or self.finished:
             return
         try:
             self.cancel = heartbeat(self.factory, self.c, self.lease_s, progress) or self.cancel
         except LeaseLost:
             self.lost = self.cancel = True
+            log.warning("job %s attempt %s: lease lost (heartbeat fenced out)", self.c.job_id,
+                        self.c.attempt)  # fmt: skip
         except Exception:  # a DB hiccup must not kill the run; the next beat retries
             log.exception("heartbeat failed for job %s", self.c.job_id)
+        if progress is not None and self.fault == "crash_after_progress":
+            log.error("%s=crash_after_progress: worker kills itself", FAULT_ENV)
+            os.kill(os.getpid(), signal.SIGKILL)
+        if self.cancel and not self.lost:
+            self._finish_cancelled()
+
+    def _finish_cancelled(self) -> None:
+        """Cancel requested: the job ends now, at this heartbeat, whatever the runner is doing
+        (it stops at its next should_stop poll; its result, if any, is discarded)."""
+        try:
+            finish(
+                self.factory,
+                self.c,
+                Outcome(JobStatus.cancelled, "cancelled on request", "cancelled"),
+            )
+            self.finished = True
+            log.info("job %s cancelled at a heartbeat", self.c.job_id)
+        except LeaseLost:
+            self.lost = True
+        except Exception:
+            log.exception("could not record the cancellation of job %s", self.c.job_id)
 
     def progress(self, p: dict[str, Any]) -> None:
         """The runner's progress callback: throttled to ~4 events/s, stage changes always."""
@@ -111,7 +159,7 @@ class _Lease:
             self._touch(clean)
 
     def should_stop(self) -> bool:
-        return self.cancel or self.lost
+        return self.cancel or self.lost or self.finished
 
 
 def _call_runner(runner: Any, c: Claim, lease: _Lease) -> Any:
@@ -140,6 +188,21 @@ class _Unavailable(Exception):
     pass
 
 
+def _poison(result: Any) -> None:
+    """Test-only (EXECHOI_FAULT_INJECT=nan_result): a NaN in a real result's metrics/arrays."""
+    import numpy as np
+
+    log.error("%s=nan_result: forcing NaN into the result", FAULT_ENV)
+    result.metrics["phys/work_kj"] = float("nan")
+    arrays = getattr(result, "arrays", None) or {}
+    for name, value in list(arrays.items()):
+        a = np.array(value, dtype=float, copy=True)
+        if a.size:
+            a.flat[0] = np.nan
+            arrays[name] = a
+            break
+
+
 def run_claim(
     factory: sessionmaker[Session], c: Claim, lease_s: float, timeout_s: float | None = None
 ) -> Outcome | None:
@@ -148,15 +211,26 @@ def run_claim(
     With timeout_s, a run that takes longer ends this process (only in worker processes)."""
     with _Lease(factory, c, lease_s, timeout_s) as lease:
         out = _execute(c, lease)
+    if lease.finished:
+        log.info("job %s attempt %s: finished as cancelled; run output discarded", c.job_id,
+                 c.attempt)  # fmt: skip
+        return Outcome(JobStatus.cancelled, "cancelled on request", "cancelled")
     if lease.lost:
         log.warning("job %s attempt %s: lease lost, result discarded", c.job_id, c.attempt)
         return None
-    try:
-        finish(factory, c, out)
-    except LeaseLost:
-        log.warning("job %s attempt %s: lease lost at finish", c.job_id, c.attempt)
-        return None
-    return out
+    for wait_s in (*DB_RETRY_S, None):
+        try:
+            finish(factory, c, out)
+            return out
+        except LeaseLost:
+            log.warning("job %s attempt %s: lease lost at finish", c.job_id, c.attempt)
+            return None
+        except DBAPIError:
+            if wait_s is None:
+                raise
+            log.exception("finish of job %s failed; retrying in %.1f s", c.job_id, wait_s)
+            time.sleep(wait_s)
+    return None
 
 
 def _execute(c: Claim, lease: _Lease) -> Outcome:
@@ -168,7 +242,10 @@ def _execute(c: Claim, lease: _Lease) -> Outcome:
         )
     cancelled = getattr(runner, "Cancelled", None)
     try:
-        return outcome_from_result(_call_runner(runner, c, lease))
+        result = _call_runner(runner, c, lease)
+        if lease.fault == "nan_result":
+            _poison(result)
+        return outcome_from_result(result)
     except _Unavailable as exc:
         return Outcome(JobStatus.failed, str(exc), "kind_unavailable")
     except Exception as exc:
@@ -225,25 +302,22 @@ def worker_main(
     engine = make_engine(db_url)
     factory = session_factory(engine)
     wid = new_worker_id()
+    fault_injected()  # an unknown EXECHOI_FAULT_INJECT value stops the worker at start
     log.info("worker %s started on %s", wid, engine.url.render_as_string(hide_password=True))
-    done, next_reap, next_alive, next_probe = 0, 0.0, 0.0, 0.0
-    caps: dict[str, Any] | None = None
+    done, backoff = 0, 0
+    loop = _Loop(factory, wid, lease_s, reaper_interval_s)
     try:
         while not (stop_event is not None and stop_event.is_set()):
-            now = time.monotonic()
-            if caps is None and now >= next_probe:
-                # Import the engine before claiming: while core.runner cannot be imported no
-                # job is claimed (so none is failed for it); the import is retried every 30 s.
-                caps = _probe_runner()
-                next_probe = now + 30.0
-                register_worker(factory, wid, socket.gethostname(), os.getpid(), caps or {})
-            if now >= next_reap:
-                reap(factory)
-                next_reap = now + reaper_interval_s
-            if now >= next_alive:
-                worker_alive(factory, wid)
-                next_alive = now + 5.0
-            c = claim(factory, wid, lease_s) if caps is not None else None
+            try:
+                c = loop.poll()
+                backoff = 0
+            except DBAPIError as exc:  # connection terminated, database locked: retry
+                wait_s = DB_RETRY_S[min(backoff, len(DB_RETRY_S) - 1)]
+                backoff += 1
+                log.warning("database error in the worker loop (%s); retry in %.1f s",
+                            type(exc).__name__, wait_s)  # fmt: skip
+                _wait(stop_event, wait_s)
+                continue
             if c is None:
                 _wait(stop_event, poll_s)
                 continue
@@ -255,6 +329,39 @@ def worker_main(
                 break
     finally:
         engine.dispose()
+
+
+class _Loop:
+    """One pass of the worker's housekeeping (probe, reap, alive) and a claim."""
+
+    def __init__(
+        self, factory: sessionmaker[Session], wid: str, lease_s: float, reaper_interval_s: float
+    ):
+        self.factory, self.wid = factory, wid
+        self.lease_s, self.reaper_interval_s = lease_s, reaper_interval_s
+        self.caps: dict[str, Any] | None = None
+        self.registered = False
+        self.next_reap = self.next_alive = self.next_probe = 0.0
+
+    def poll(self) -> Claim | None:
+        now = time.monotonic()
+        if self.caps is None and now >= self.next_probe:
+            # Import the engine before claiming: while core.runner cannot be imported no
+            # job is claimed (so none is failed for it); the import is retried every 30 s.
+            self.caps = _probe_runner()
+            self.next_probe = now + 30.0
+            self.registered = False
+        if not self.registered:
+            caps = self.caps or {}
+            register_worker(self.factory, self.wid, socket.gethostname(), os.getpid(), caps)
+            self.registered = True
+        if now >= self.next_reap:
+            reap(self.factory)
+            self.next_reap = now + self.reaper_interval_s
+        if now >= self.next_alive:
+            worker_alive(self.factory, self.wid)
+            self.next_alive = now + 5.0
+        return claim(self.factory, self.wid, self.lease_s) if self.caps is not None else None
 
 
 class LocalWorkers:
