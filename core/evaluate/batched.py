@@ -111,6 +111,24 @@ def _bptt_fns(fns: Any, ex: Any) -> dict[str, Callable]:
     return {"opt_init": jax.jit(jax.vmap(opt.init)), "step": jax.jit(step)}
 
 
+def _executable(fb: dict[str, Any], name: str, args: tuple) -> Any:
+    """The ahead-of-time compiled `name` for these argument shapes/shardings (cached)."""
+    key = (
+        name,
+        tuple(
+            (
+                getattr(x, "shape", None),
+                str(getattr(x, "dtype", "")),
+                str(getattr(x, "sharding", "")),
+            )
+            for x in jax.tree.leaves(args)
+        ),
+    )
+    if key not in fb:
+        fb[key] = fb[name].lower(*args).compile()
+    return fb[key]
+
+
 def _chunk_inputs(jobs: Sequence[Job], size: int, mesh: Any) -> tuple[Any, Any, Any, Any]:
     sa = B.stack([j.sa for j in jobs], [0] * len(jax.tree.leaves(jobs[0].sa)), size)
     da = B.stack([j.da for j in jobs], [0] * len(jax.tree.leaves(jobs[0].da)), size)
@@ -120,18 +138,28 @@ def _chunk_inputs(jobs: Sequence[Job], size: int, mesh: Any) -> tuple[Any, Any, 
     return place(sa), place(da), place(q0), place(v0)
 
 
-def _run_chunk(jobs, method, fb, ex, size, mesh, timeout_s) -> list[JobOut]:
+def _check_stop(should_stop: Callable[[], bool] | None, where: str) -> None:
+    if should_stop is not None and should_stop():
+        from core.runner import Cancelled
+
+        raise Cancelled(f"stopped {where}")
+
+
+def _run_chunk(jobs, method, fb, ex, size, mesh, timeout_s, should_stop=None) -> list[JobOut]:
     """One compiled call per stage for up to `size` jobs (padded)."""
-    from core.execute.layout import N_HINGE
     from core.execute.losses import default_weights
     from core.metrics.signals import positive_power_w
 
     n = len(jobs)
     sa, da, q0, v0 = _chunk_inputs(jobs, size, mesh)
-    call = lambda f, what: B.call_with_timeout(f, timeout_s, what)  # noqa: E731
+
+    def call(name: str, *args: Any, what: str = "") -> Any:
+        exe = _executable(fb, name, args)  # compiles outside the timeout (compiles may be slow)
+        return B.call_with_timeout(lambda: exe(*args), timeout_s, what or name)
+
     if method == "draft-only":
-        frames = call(lambda: fb["replay"](sa, da), "replay")
-        _, hinge, root = call(lambda: fb["init_ff"](sa, da), "init_ff")
+        frames = call("replay", sa, da)
+        _, hinge, root = call("init_ff", sa, da)
         outs = []
         for i, fr in enumerate(B.unstack(frames, n)):
             h, r = np.asarray(hinge[i]), np.asarray(root[i])
@@ -139,26 +167,26 @@ def _run_chunk(jobs, method, fb, ex, size, mesh, timeout_s) -> list[JobOut]:
             tau = np.concatenate([h, r], axis=1)
             outs.append(JobOut(fr, tau, positive_power_w(h, qd)))
         return outs
-    d0 = call(lambda: fb["x0"](sa, q0, v0), "x0")
+    d0 = call("x0", sa, q0, v0)
     horizon = int(jobs[0].da.qpos.shape[0]) - 1
     if method == "pd-only":
-        params = {"tau_ff": jnp.zeros((size, horizon, jobs[0].lay.nu), jnp.float32), "ctrl": None}
-        frames = call(lambda: fb["forward"](sa, params, da, d0), "forward")
+        zeros = np.zeros((size, horizon, jobs[0].lay.nu), np.float32)
+        params = {"tau_ff": B.place(zeros, [0], mesh), "ctrl": None}
+        frames = call("forward", sa, params, da, d0)
         return [JobOut(fr, fr["tau"][1:], fr["power_pos_w"][1:]) for fr in B.unstack(frames, n)]
-    units, _, _ = call(lambda: fb["init_ff"](sa, da), "init_ff")
+    units, _, _ = call("init_ff", sa, da)
     params = {"tau_ff": units, "ctrl": None}
     state = fb["opt_init"](params)
     w = default_weights().as_array()
     losses, shares = [], []
     fr = None
     for r in range(ex.iterations + 1):
+        _check_stop(should_stop, f"at iteration {r}")
         last = jnp.asarray(r == ex.iterations)
-        params, state, j, share, fr = call(
-            lambda p=params, s=state, la=last: fb["step"](sa, p, da, d0, w, s, la), f"bptt {r}"
-        )
+        step_args = (sa, params, da, d0, w, state, last)
+        params, state, j, share, fr = call("step", *step_args, what=f"bptt {r}")
         losses.append(np.asarray(j)[:n])
         shares.append(np.asarray(share)[:n])
-    del N_HINGE
     outs = []
     for i, f in enumerate(B.unstack(fr, n)):
         ls = [float(x[i]) if math.isfinite(float(x[i])) else None for x in losses]
@@ -174,6 +202,7 @@ def run_jobs(
     ex: Any,
     settings: B.BatchSettings | None = None,
     progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> tuple[list[JobOut], dict[str, Any]]:
     """Execute every job with `method` in chunks; returns outputs (job order) and the batch
     settings used (batch size, devices, sharded, estimate)."""
@@ -202,7 +231,9 @@ def run_jobs(
     timeout_s = B.call_timeout_s(settings)
     outs: list[JobOut] = []
     for c, rng in enumerate(B.chunks(len(jobs), size)):
-        outs += _run_chunk([jobs[i] for i in rng], method, fb, ex, size, mesh, timeout_s)
+        _check_stop(should_stop, f"before chunk {c + 1}")
+        chunk = [jobs[i] for i in rng]
+        outs += _run_chunk(chunk, method, fb, ex, size, mesh, timeout_s, should_stop)
         if progress is not None:
             progress(
                 {

@@ -46,7 +46,7 @@ def _prepare(trials: Sequence[Trial], seed: int, window, draft_fn, progress) -> 
     return jobs, infeasible
 
 
-def _execute(jobs, methods, ex, batch, progress, keep_arrays) -> tuple[dict, dict, dict]:
+def _execute(jobs, methods, ex, batch, progress, stop, keep_arrays) -> tuple[dict, dict, dict]:
     """Per method: per-job records (metrics + label), event signals, batch info."""
     from core.evaluate.batched import run_jobs, score
 
@@ -54,7 +54,7 @@ def _execute(jobs, methods, ex, batch, progress, keep_arrays) -> tuple[dict, dic
     signals: dict[str, list] = {}
     info: dict[str, Any] = {}
     for m in methods:
-        outs, info[m] = run_jobs(jobs, m, ex, batch, progress)
+        outs, info[m] = run_jobs(jobs, m, ex, batch, progress, stop)
         records[m], signals[m] = [], []
         for job, out in zip(jobs, outs, strict=True):
             metrics, events = score(job, out)
@@ -66,7 +66,12 @@ def _execute(jobs, methods, ex, batch, progress, keep_arrays) -> tuple[dict, dic
                 "skipped_updates": out.skipped_updates,
             }
             if keep_arrays:
-                rec["arrays"] = {"qpos": out.frames["qpos"], "tau": out.tau}
+                rec["arrays"] = {
+                    "qpos": out.frames["qpos"],
+                    "tau": out.tau,
+                    "job": job,
+                    "events": events,
+                }
             records[m].append(rec)
             signals[m].append(events)
     return records, signals, info
@@ -84,6 +89,7 @@ def run_eval(
     progress: Callable[[dict], None] | None = None,
     draft_fn: Callable[[Any], Any] | None = None,
     keep_arrays: bool = False,
+    should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """Sample `trials` trials per seed (seeds spec.execution.seed + 0..seeds-1), run every
     method on the same trials, aggregate Table 3; write table.md/json and Figs 2–4 if out_dir.
@@ -105,7 +111,7 @@ def run_eval(
         infeasible += inf
     t_prep = time.perf_counter() - t0
     records, signals, info = (
-        _execute(jobs, methods, spec.execution, batch, progress, keep_arrays)
+        _execute(jobs, methods, spec.execution, batch, progress, should_stop, keep_arrays)
         if jobs
         else ({m: [] for m in methods}, {m: [] for m in methods}, {})
     )

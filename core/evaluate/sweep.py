@@ -103,6 +103,7 @@ def run_sweep(
     batch: BatchSettings | None = None,
     progress: Callable[[dict], None] | None = None,
     draft_fn: Callable[[Any], Any] | None = None,
+    should_stop: Callable[[], bool] | None = None,
 ) -> dict[str, Any]:
     """Feasibility rate per grid cell (success under the §3.2 criteria over `replays` replays).
 
@@ -123,13 +124,14 @@ def run_sweep(
     seed = int(spec.execution.seed)
     cells, jobs, draft = _jobs(spec, axes, replays, seed, window, draft_fn, progress)
     t_prep = time.perf_counter() - t0
-    outs, info = run_jobs(jobs, method, spec.execution, batch, progress)
+    outs, info = run_jobs(jobs, method, spec.execution, batch, progress, should_stop)
     results = [score(j, o)[0] for j, o in zip(jobs, outs, strict=True)]
     for ci, cell in enumerate(cells):
         mine = [r for j, r in zip(jobs, results, strict=True) if j.label["cell"] == ci]
         cell["replays"] = len(mine)
         cell["successes"] = int(sum(bool(r["phys/success"]) for r in mine))
         cell["feasibility_rate"] = cell["successes"] / max(len(mine), 1)
+        cell["success_rate"] = cell["feasibility_rate"]  # the name planner_ui reads
         cell["failure_classes"] = dict(Counter(str(r["phys/failure_class"]) for r in mine))
     shape = tuple(len(axes[k]) for k in ("clearance_offset_m", "mass_kg", "friction"))
     rate = np.asarray([c["feasibility_rate"] for c in cells]).reshape(shape)
