@@ -37,6 +37,24 @@ def _slot_min(values: jax.Array, slots: tuple[int, ...], fill: float) -> jax.Arr
     return jnp.min(values[np.asarray(slots)])
 
 
+def box_sdf(p_local: jax.Array, half: jax.Array) -> jax.Array:
+    """Signed distance (m) of points (..., 3) in a box's frame to the box (half sizes (3,))."""
+    q = jnp.abs(p_local) - half
+    outside = jnp.sqrt(jnp.sum(jnp.maximum(q, 0.0) ** 2, -1) + 1e-12) - 1e-6
+    return jnp.where(jnp.all(q <= 0, -1), jnp.max(q, -1), outside)
+
+
+def keypoint_gaps(lay: Layout, m: Any, d: Any) -> jax.Array:
+    """(M,) geometric gap of each keypoint to its partner: feet to the floor (z = 0), palms to
+    the object's box surface. Continuous, unlike MJX's placeholder dist of far-apart pairs."""
+    pts = d.site_xpos[np.asarray(lay.keypoint_site_ids)]
+    c, r = d.xpos[lay.object_body_id], d.xmat[lay.object_body_id]
+    half = m.geom_size[lay.object_geom_id]
+    local = jnp.einsum("ji,mj->mi", r, pts - c)
+    on_obj = np.asarray(lay.keypoint_on_object)
+    return jnp.where(on_obj, box_sdf(local, half), pts[:, 2])
+
+
 def frame_facts(lay: Layout, m: Any, d: Any) -> dict[str, jax.Array]:
     """Per-frame quantities the losses and metrics read (pure, jittable).
 
@@ -61,7 +79,8 @@ def frame_facts(lay: Layout, m: Any, d: Any) -> dict[str, jax.Array]:
         "object_mat": d.xmat[lay.object_body_id],
         "pelvis_z": d.xpos[lay.pelvis_body_id, 2],
         "contact_dist": dist,
-        "keypoint_gap": jnp.stack(gaps),
+        "keypoint_gap": keypoint_gaps(lay, m, d),
+        "keypoint_contact_dist": jnp.stack(gaps),
         "contact_force": contact_forces(m, d),
         "nonfoot_floor": nonfoot.astype(dist.dtype),
         "object_floor": obj_floor.astype(dist.dtype),

@@ -36,6 +36,7 @@ class Layout:
     object_qpos_adr: int
     object_dof_adr: int
     object_body_id: int
+    object_geom_id: int
     pelvis_body_id: int
     keypoint_site_ids: tuple[int, ...]
     keypoint_on_object: tuple[bool, ...]
@@ -174,6 +175,7 @@ def make_layout(sim: Any, d_stand: Any = None) -> Layout:
         object_qpos_adr=int(sim.object_qpos_adr),
         object_dof_adr=int(sim.object_dof_adr),
         object_body_id=int(sim.body_ids["object"]),
+        object_geom_id=int(sim.geom_ids["object_geom"]),
         pelvis_body_id=int(pelvis),
         keypoint_site_ids=tuple(int(i) for i in sim.keypoint_site_ids),
         keypoint_on_object=(False, False, True, True),

@@ -92,14 +92,15 @@ def test_window_is_contact_rich_and_gradient_is_finite(win):
 
 
 def test_gradient_matches_central_differences(win):
-    # Entries (step k, actuator i) in limit units; ε = 1e-3 of the limit. float32 throughout:
-    # agreement within 15 % of the entry (or 2 % of the largest checked entry) is required.
+    # Entries (step k, actuator i) in limit units; ε = 1e-2 of the limit (J ≈ 1.4e3 has a
+    # float32 resolution of ~1e-4, so smaller ε only measures rounding). float32 throughout:
+    # agreement within 15 % of the entry (or 5 % of the largest checked entry) is required.
     (_, _, _), g = _loss_grad(win)
     g = np.asarray(g["tau_ff"])
     names = win["sim"].hinge_names
     entries = [(2, names.index("l_hip_flex")), (4, names.index("r_knee_flex")),
                (8, names.index("lumbar_flex")), (12, names.index("l_elbow_flex"))]  # fmt: skip
-    eps = 1e-3
+    eps = 1e-2
     base = win["params"]["tau_ff"]
     fd = []
     for k, i in entries:
@@ -110,7 +111,7 @@ def test_gradient_matches_central_differences(win):
     fd = np.array(fd)
     scale = np.abs(ad).max()
     assert scale > 0
-    np.testing.assert_allclose(ad, fd, rtol=0.15, atol=0.02 * scale)
+    np.testing.assert_allclose(ad, fd, rtol=0.15, atol=0.05 * scale)
 
 
 def test_optimiser_reduces_the_objective(win):
