@@ -18,7 +18,7 @@ from core.draft.schedule import phase_gates, relative_transforms
 from core.draft.solve_keys import solve_keyframes, world_qpos
 from core.draft.stages import STAGES, HorizonTooShort, plan_stages
 from core.draft.timeline import build_timeline
-from core.draft.track import correct_frame, limb_table
+from core.draft.track import ROOT_W, correct_frame, limb_table
 from core.draft.types import Draft
 
 UNTARGETED_DECAY = 0.9  # per frame
@@ -47,10 +47,12 @@ def _qvel(m: mujoco.MjModel, qpos: np.ndarray, dt: float) -> np.ndarray:
     return v
 
 
-def _correct_all(sim, tl) -> tuple[np.ndarray, np.ndarray]:
+def _correct_all(sim, tl, root_shift=None) -> tuple[np.ndarray, np.ndarray]:
     """World qpos per frame: nominal pose in the moving stance frame, object on its path, limbs
     corrected onto planted feet / grasping palms, each frame warm-started from the previous
-    frame's correction (so the limb solution does not jump between IK branches).
+    frame's correction (so the limb solution does not jump between IK branches). Without
+    `root_shift` the correction may also shift the pelvis; with it (K, 3) the pelvis is the
+    nominal one plus that shift and only the limbs move.
     Returns (qpos (K, nq), worst limb position error per frame (K,))."""
     m = sim.mj_model
     d = mujoco.MjData(m)
@@ -64,18 +66,21 @@ def _correct_all(sim, tl) -> tuple[np.ndarray, np.ndarray]:
     for k, x in enumerate(tl.x_local):
         q = world_qpos(sim, tl.frame[k], x, sim.qpos_stand)
         q[a : a + 3], q[a + 3 : a + 7] = tl.box_pos[k], tl.box_quat[k]
+        if root_shift is not None:
+            q[0:3] += root_shift[k]
         nominal = q.copy()
         q[limb_adr] += prev_delta[limb_adr]
-        targets = {n: (tl.feet_pos[k, i], rz(float(tl.feet_yaw[k, i])) @ foot_rot[i])
+        targets = {n: (tl.feet_pos[k, i], rz(float(tl.feet_yaw[k, i])) @ foot_rot[i], 1.0)
                    for i, n in enumerate(("l_foot", "r_foot"))}  # fmt: skip
         if tl.palm_active[k]:
-            free = tl.palm_free[k]
-            targets["l_palm"] = (tl.palm_pos[k, 0], None if free else tl.palm_rot[k, 0])
-            targets["r_palm"] = (tl.palm_pos[k, 1], None if free else tl.palm_rot[k, 1])
+            free, w = tl.palm_free[k], float(tl.palm_weight[k])
+            for i, n in enumerate(("l_palm", "r_palm")):
+                targets[n] = (tl.palm_pos[k, i], None if free else tl.palm_rot[k, i], w)
         for limb, adr in tab.qadr.items():  # an untargeted limb eases back to its nominal
             if limb not in targets:
                 q[adr] = nominal[adr] + UNTARGETED_DECAY * prev_delta[adr]
-        out[k], errs[k] = correct_frame(m, d, tab, q, targets)
+        root_w = ROOT_W if root_shift is None else 0.0
+        out[k], errs[k] = correct_frame(m, d, tab, q, targets, root_w)
         prev_delta = out[k] - nominal
     return out, errs
 

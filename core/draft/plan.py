@@ -68,10 +68,14 @@ def _ray_exit_m(rect, p: np.ndarray, d: np.ndarray) -> float:
 
 
 def _stance(rect, target_xy, toward_xy, half, foot_local, f: BodyFacts) -> np.ndarray:
-    """Stance frame facing `target_xy` from the side of `rect` that faces `toward_xy`: toes
-    TOE_GAP_M before the edge and the sole centre at least a forearm from the box centre."""
+    """Stance frame facing `target_xy` square to the side of the (axis-aligned) `rect` that
+    faces `toward_xy`: toes TOE_GAP_M before the edge, sole centre at least a forearm from the
+    box centre."""
     d = np.asarray(toward_xy, float) - target_xy
     d = d / max(float(np.hypot(*d)), 1e-9)
+    # stand square to the surface: approach along its axis nearest to the wanted direction
+    axes = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
+    d = axes[int(np.argmax(axes @ d))]
     half_depth = abs(d[0]) * half[0] + abs(d[1]) * half[1]
     s = max(_ray_exit_m(rect, target_xy, d) + TOE_GAP_M + f.toe_ahead_m, half_depth + 0.25)
     sole = np.asarray(target_xy, float) + s * d

@@ -19,6 +19,7 @@ from core.draft.plan import FOOT_LIFT_M, PALM_OPEN_M, Infeasible, TaskPlan
 
 SITE_TOL_M = 0.02  # a keyframe whose feet or palms miss by more is unreachable
 WITHDRAW_AHEAD_M = 0.10  # withdrawn palms: this far ahead of the sole centres
+HOLD_ROOT_TOL = np.array([0.01, 0.01, 0.01, 0.02, 0.02, 0.02])  # m, rad
 GRASP_NEAR_SHARE = 0.0  # palm centres this share of the half depth toward the worker
 PALMS = ("l_palm", "r_palm")
 
@@ -93,8 +94,11 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
     keys: dict[str, np.ndarray] = {}
     report: dict = {}
 
-    def run(name, frame, box_pos, box_rot, palms, full_rot, load, prior, x0):
+    def run(name, frame, box_pos, box_rot, palms, full_rot, load, prior, x0, hold_root=False):
         pb = kf.base(frame, box_pos, box_rot, tp.box_half, prior)
+        if hold_root:  # only the arms open/close: the root stays where x0 has it
+            pb["lo"][:6] = np.maximum(pb["lo"][:6], x0[:6] - HOLD_ROOT_TOL)
+            pb["hi"][:6] = np.minimum(pb["hi"][:6], x0[:6] + HOLD_ROOT_TOL)
         kf.set_feet(pb, point_to_local(frame, tp.feet(frame)), f.foot_rot)
         kf.set_palms(pb, point_to_local(frame, palms[0]), rot_to_local(frame, palms[1]),
                      full_rot, load)  # fmt: skip
@@ -132,7 +136,7 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
         return _palm_targets(box_pos, box_rot, rel_pos, rel_rot, open_m)
 
     run("pregrasp", pick, tp.box0, rot0, palms(tp.box0, rot0, PALM_OPEN_M), True, 0.0,
-        lift_prior, x)  # fmt: skip
+        lift_prior, x, hold_root=True)  # fmt: skip
     lift_box = tp.box0 + np.array([0, 0, 0.05])
     x = run("lift", pick, lift_box, rot0, palms(lift_box, rot0), True, mass, lift_prior, x)
     carry_box = pick_carry_box(tp)
@@ -147,7 +151,7 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
     for i, p in enumerate(tp.place_via[1:]):
         x = run(f"place_{i}", place, p, rot1, palms(p, rot1), True, mass, UPRIGHT_PRIOR, x)
     x = run("release", place, tp.goal, rot1, palms(tp.goal, rot1, PALM_OPEN_M), True, 0.0,
-            UPRIGHT_PRIOR, x)  # fmt: skip
+            UPRIGHT_PRIOR, x, hold_root=True)  # fmt: skip
     # withdraw: open palms drawn back over the worker's side of the platform edge before the
     # arms lower (otherwise they would sweep down through the platform)
     back = palms(tp.goal, rot1, PALM_OPEN_M)

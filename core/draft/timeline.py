@@ -19,6 +19,7 @@ GRASP_CLOSE_SHARE = 0.25  # share of grasp_lift spent closing the palms onto the
 LIFT_CLEAR_SHARE = 0.5
 RISE_SHARE = 0.75  # the box is halfway from the lift to the carry pose here
 PLACE_SETTLE_SHARE = 0.85  # the box reaches the goal here; the rest of `place` is a settle
+PALM_RAMP_S = 0.2  # the correction takes over / releases the palms over this time
 RETREAT_SHARES = (0.45, 0.75)  # withdraw, lower keyframes (share of the retreat)
 RAISE_SPAN = (0.25, 0.70)  # share of the carry over which the box rises to clear the platform
 
@@ -36,6 +37,7 @@ class Timeline:
     palm_rot: np.ndarray  # (K, 2, 3, 3)
     palm_active: np.ndarray  # (K,) bool: palms constrained (grasp_lift .. retreat's lower)
     palm_free: np.ndarray  # (K,) bool: palm orientation free (withdrawing after release)
+    palm_weight: np.ndarray  # (K,) [0, 1] weight of the palm targets in the correction
     palms_on: np.ndarray  # (K,) 0/1 palm contact (grasp .. release)
     events_s: dict[str, float]
     gait: dict
@@ -120,7 +122,8 @@ def _palm_path(t, sp: StagePlan, box, box_quat, grasp, t_grasp: float, free_palm
     path = np.array([palm_pos[max(end - 1, 0)], free_palms["withdraw"], free_palms["lower"]])
     sel = t > r1
     palm_pos[sel] = via_spline(t[sel], kt, path.reshape(3, -1)).reshape(-1, 2, 3)
-    return palm_pos, palm_rot, (t >= g0) & (t <= kt[-1]), t > r1
+    weight = minjerk((t - g0) / PALM_RAMP_S) * (1.0 - minjerk((t - kt[-1]) / PALM_RAMP_S + 1))
+    return palm_pos, palm_rot, (t >= g0) & (t <= kt[-1]), t > r1, weight
 
 
 def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan, sim, facts,
@@ -133,7 +136,7 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
     x_local = np.einsum("kn,nkd->kd", w, np.array(segs))
     box, box_quat, ev = _box_path(t, sp, tp, walk)
     t_grasp = ev["lift_onset"]
-    palm_pos, palm_rot, active, free = _palm_path(t, sp, box, box_quat, grasp, t_grasp,
+    palm_pos, palm_rot, active, free, weight = _palm_path(t, sp, box, box_quat, grasp, t_grasp,
                                                   free_palms)  # fmt: skip
     r0, _ = sp.span("release")
     palms_on = ((t >= t_grasp) & (t < r0)).astype(float)
@@ -154,6 +157,7 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
         palm_rot,
         active,
         free,
+        weight,
         palms_on,
         ev,
         gait,

@@ -63,16 +63,18 @@ def correct_frame(
     d: mujoco.MjData,
     tab: LimbTable,
     q: np.ndarray,
-    targets: dict[str, tuple[np.ndarray, np.ndarray]],
+    targets: dict[str, tuple[np.ndarray, np.ndarray | None, float]],
+    root_w: float = ROOT_W,
 ) -> tuple[np.ndarray, float]:
     """Weighted damped least squares on the targeted limbs' hinges plus the root translation
     (weight ROOT_W: the pelvis shifts, e.g. lowers, only where the limbs alone cannot reach),
-    trunk and root rotation held. targets: limb -> (position (3,), rotation (3, 3)).
+    trunk and root rotation held. targets: limb -> (position (3,), rotation (3, 3) or None for
+    position only, weight in [0, 1]: a target ramped in from 0 takes over gradually).
     Returns (corrected qpos, worst position error m)."""
     q = q.copy()
     d.qpos[:] = q
     mujoco.mj_kinematics(m, d)
-    for limb, (pos, _) in targets.items():
+    for limb, (pos, *_) in targets.items():
         # a knee that must move its foot must start off full extension to bend the right way
         off = np.linalg.norm(pos - d.site_xpos[tab.site_id[limb]])
         if limb.endswith("foot") and off > TOL_M:
@@ -84,7 +86,7 @@ def correct_frame(
     lo = np.concatenate([[-np.inf] * 3, *[tab.lo[n] for n in limbs]])
     hi = np.concatenate([[np.inf] * 3, *[tab.hi[n] for n in limbs]])
     w = np.ones(len(cols))
-    w[:3] = ROOT_W
+    w[:3] = root_w
     jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     worst = 0.0
     for _ in range(MAX_ITERS):
@@ -93,17 +95,18 @@ def correct_frame(
         mujoco.mj_comPos(m, d)
         worst = 0.0
         rows, errs = [], []
-        for limb, (pos, rot) in targets.items():
+        for limb, (pos, rot, weight) in targets.items():
             s = tab.site_id[limb]
             e_p = pos - d.site_xpos[s]
             if rot is None:  # position only
                 e_r = np.zeros(3)
             else:
                 e_r = _rot_err(d.site_xmat[s].reshape(3, 3), rot, AXIS_W[limb[2:]])
-            worst = max(worst, float(np.linalg.norm(e_p)))
+            worst = max(worst, weight * float(np.linalg.norm(e_p)))
             mujoco.mj_jacSite(m, d, jp, jr, s)
-            rows += [jp[:, cols], (0.0 if rot is None else ROT_WEIGHT_M) * jr[:, cols]]
-            errs += [e_p, ROT_WEIGHT_M * e_r]
+            rot_w = 0.0 if rot is None else ROT_WEIGHT_M
+            rows += [weight * jp[:, cols], weight * rot_w * jr[:, cols]]
+            errs += [weight * e_p, weight * rot_w * e_r]
         if worst < TOL_M:
             break
         jac, err = np.vstack(rows), np.concatenate(errs)
