@@ -91,45 +91,61 @@ def _pct(xs: list[float], q: float) -> float | None:
 
 
 async def status_load(
-    base: str, key: str, job_ids: list[str], rate_hz: float, duration_s: float
+    base: str,
+    key: str,
+    job_ids: list[str],
+    rate_hz: float,
+    duration_s: float,
+    max_in_flight: int = 16,
 ) -> dict[str, Any]:
-    """Open loop: request i is due at t0 + i / rate, whatever earlier ones are doing."""
+    """Open loop: request i is due at t0 + i / rate, sent by one of `max_in_flight` client
+    connections (more only thrash a 2-core box). A request that cannot be sent on time waits
+    for a connection: `p99_from_schedule_ms` counts that lag, `p99_ms` only the exchange."""
     duration_s = min(duration_s, MAX_DURATION_S)
     n = int(rate_hz * duration_s)
     lat_ms: list[float] = []
     sched_ms: list[float] = []
     errors: dict[str, int] = {}
     headers = {"Authorization": f"Bearer {key}"}
-    limits = httpx.Limits(max_connections=200, max_keepalive_connections=200)
+    limits = httpx.Limits(max_connections=max_in_flight, max_keepalive_connections=max_in_flight)
+    timeout = httpx.Timeout(10.0, pool=None)  # waiting for a free connection is not an error
+    queue: asyncio.Queue[tuple[int, float]] = asyncio.Queue()
     async with httpx.AsyncClient(base_url=base, headers=headers, limits=limits,
-                                 timeout=10.0) as client:  # fmt: skip
+                                 timeout=timeout) as client:  # fmt: skip
 
-        async def one(i: int, due: float) -> None:
-            await asyncio.sleep(max(0.0, due - time.perf_counter()))
-            t = time.perf_counter()
-            try:
-                r = await client.get(f"/v1/jobs/{job_ids[i % len(job_ids)]}")
-                ok = r.status_code == 200
-                code = str(r.status_code)
-            except httpx.HTTPError as exc:
-                ok, code = False, type(exc).__name__
-            end = time.perf_counter()
-            if ok:
-                lat_ms.append((end - t) * 1000)
-                sched_ms.append((end - due) * 1000)
-            else:
-                errors[code] = errors.get(code, 0) + 1
+        async def sender() -> None:
+            while True:
+                i, due = await queue.get()
+                if i < 0:
+                    return
+                await asyncio.sleep(max(0.0, due - time.perf_counter()))
+                t = time.perf_counter()
+                try:
+                    r = await client.get(f"/v1/jobs/{job_ids[i % len(job_ids)]}")
+                    ok, code = r.status_code == 200, str(r.status_code)
+                except httpx.HTTPError as exc:
+                    ok, code = False, type(exc).__name__
+                end = time.perf_counter()
+                if ok:
+                    lat_ms.append((end - t) * 1000)
+                    sched_ms.append((end - due) * 1000)
+                else:
+                    errors[code] = errors.get(code, 0) + 1
 
         t0 = time.perf_counter() + 0.2
-        await asyncio.gather(*(one(i, t0 + i / rate_hz) for i in range(n)))
+        for i in range(n):
+            queue.put_nowait((i, t0 + i / rate_hz))
+        for _ in range(max_in_flight):
+            queue.put_nowait((-1, 0.0))
+        await asyncio.gather(*(sender() for _ in range(max_in_flight)))
         wall = time.perf_counter() - t0
     n_err = sum(errors.values())
     return {
         "requests": n, "rate_target_hz": rate_hz, "rate_achieved_hz": round(n / wall, 1),
-        "duration_s": round(wall, 2), "errors": n_err, "error_rate": round(n_err / max(n, 1), 5),
-        "error_kinds": errors, "p50_ms": _pct(lat_ms, 0.50), "p95_ms": _pct(lat_ms, 0.95),
-        "p99_ms": _pct(lat_ms, 0.99), "max_ms": _pct(lat_ms, 1.0),
-        "p99_from_schedule_ms": _pct(sched_ms, 0.99),
+        "duration_s": round(wall, 2), "in_flight_max": max_in_flight, "errors": n_err,
+        "error_rate": round(n_err / max(n, 1), 5), "error_kinds": errors,
+        "p50_ms": _pct(lat_ms, 0.50), "p95_ms": _pct(lat_ms, 0.95), "p99_ms": _pct(lat_ms, 0.99),
+        "max_ms": _pct(lat_ms, 1.0), "p99_from_schedule_ms": _pct(sched_ms, 0.99),
     }  # fmt: skip
 
 

@@ -78,7 +78,8 @@ def _startup(settings: Settings) -> ServiceState:
         with factory() as s, s.begin():
             for owner, key in keys:
                 install_key(s, owner, key)
-    return ServiceState(settings=settings, engine=engine, factory=factory)
+    reader = db.read_session_factory(engine)
+    return ServiceState(settings=settings, engine=engine, factory=factory, reader=reader)
 
 
 async def _reaper(state: ServiceState) -> None:

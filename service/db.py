@@ -12,6 +12,7 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
 MIGRATIONS_DIR = Path(__file__).resolve().parents[1] / "migrations"
+READ_ONLY = "exechoi_read_only"  # execution option: this connection's transactions only read
 
 
 def is_sqlite(url: str) -> bool:
@@ -51,13 +52,22 @@ def make_engine(url: str, busy_timeout_s: float = 30.0) -> Engine:
 
     @event.listens_for(engine, "begin")
     def _on_begin(conn) -> None:  # type: ignore[no-untyped-def]
-        conn.exec_driver_sql("BEGIN IMMEDIATE")
+        read_only = conn.get_execution_options().get(READ_ONLY, False)
+        conn.exec_driver_sql("BEGIN" if read_only else "BEGIN IMMEDIATE")
 
     return engine
 
 
 def session_factory(engine: Engine) -> sessionmaker[Session]:
     return sessionmaker(engine, expire_on_commit=False)
+
+
+def read_session_factory(engine: Engine) -> sessionmaker[Session]:
+    """Sessions for read-only request work. SQLite: a plain (deferred) BEGIN, so in WAL mode a
+    read takes a snapshot without the write lock: status reads neither queue behind each other
+    nor wait for a writer (a claim, a heartbeat, another process holding the lock).
+    PostgreSQL: the same as session_factory."""
+    return sessionmaker(engine.execution_options(**{READ_ONLY: True}), expire_on_commit=False)
 
 
 @contextmanager

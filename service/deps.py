@@ -23,6 +23,11 @@ class ServiceState:
     engine: Engine
     factory: sessionmaker[Session]
     local: Any = None  # service.worker.LocalWorkers when serve runs local workers
+    reader: sessionmaker[Session] | None = None  # read-only sessions (db.read_session_factory)
+
+    def read(self) -> Session:
+        """A session for read-only work (never takes SQLite's write lock)."""
+        return (self.reader or self.factory)()
 
     @property
     def workers(self) -> list[Any]:
@@ -53,7 +58,7 @@ async def current_owner(
         )
 
     def _lookup() -> Owner | None:
-        with state.factory() as s:
+        with state.read() as s:
             return authenticate(s, key)
 
     owner = await anyio.to_thread.run_sync(_lookup)

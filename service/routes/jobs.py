@@ -77,7 +77,7 @@ def list_jobs(
     limit: Annotated[int, Query(ge=1, le=200)] = 50,
     offset: Annotated[int, Query(ge=0, le=1_000_000)] = 0,
 ) -> JobList:
-    with state.factory() as s:
+    with state.read() as s:
         where = [Job.owner_id == owner.id] + ([Job.status == status] if status else [])
         total = s.scalar(select(func.count()).select_from(Job).where(*where)) or 0
         rows = s.scalars(
@@ -103,7 +103,7 @@ def list_jobs(
     responses={200: {"description": "The job"}, **problem_responses(401, 404, 422)},
 )
 def get_job(job_id: uuid.UUID, state: StateDep, owner: OwnerDep) -> JobPublic:
-    with state.factory() as s:
+    with state.read() as s:
         return job_public(get_owned(s, owner, job_id))
 
 
@@ -163,14 +163,14 @@ async def stream_job_events(
     after: Annotated[int | None, Query(ge=0, description="same as Last-Event-ID")] = None,
 ) -> StreamingResponse:
     def _check() -> None:
-        with state.factory() as s:
+        with state.read() as s:
             get_owned(s, owner, job_id)
 
     await anyio.to_thread.run_sync(_check)
     start = last_event_id if last_event_id is not None else (after or 0)
 
     def _fetch(since: int) -> tuple[list[tuple[int, str, dict]], bool]:
-        with state.factory() as s:
+        with state.read() as s:
             status = s.scalar(select(Job.status).where(Job.id == job_id))
             rows = s.execute(
                 select(JobEvent.seq, JobEvent.type, JobEvent.data)

@@ -50,7 +50,7 @@ def _finished(s: Session, owner: Owner, job_id: uuid.UUID, retry_after: int) -> 
     tags=["jobs"],
 )
 def get_job_result(job_id: uuid.UUID, state: StateDep, owner: OwnerDep) -> ResultPublic:
-    with state.factory() as s:
+    with state.read() as s:
         _finished(s, owner, job_id, state.settings.retry_after_s)
         r = s.get(ResultRow, job_id)
         arts = s.scalars(select(Artifact).where(Artifact.job_id == job_id)).all()
@@ -99,7 +99,7 @@ def get_job_trajectory(
     owner: OwnerDep,
     format: Annotated[Literal["json", "npz"], Query(description="json or npz")] = "json",
 ) -> Response:
-    with state.factory() as s:
+    with state.read() as s:
         _finished(s, owner, job_id, state.settings.retry_after_s)
         a = _artifact(s, job_id, ".npz")
         data = unpack(a)
@@ -140,7 +140,7 @@ def get_job_artifact(
 ) -> Response:
     """Names are looked up in the database (no file system is involved), so `..` and
     separators can only miss: 404."""
-    with state.factory() as s:
+    with state.read() as s:
         get_owned(s, owner, job_id)
         a = s.scalars(
             select(Artifact).where(Artifact.job_id == job_id, Artifact.name == name)
@@ -168,7 +168,7 @@ def get_job_artifact(
     responses={200: {"description": "Sweep feasibility grid"}, **NOT_READY},
 )
 def get_job_envelope(job_id: uuid.UUID, state: StateDep, owner: OwnerDep) -> EnvelopePublic:
-    with state.factory() as s:
+    with state.read() as s:
         job = _finished(s, owner, job_id, state.settings.retry_after_s)
         env = s.get(Envelope, job_id)
         if env is None:
@@ -184,7 +184,7 @@ def get_job_envelope(job_id: uuid.UUID, state: StateDep, owner: OwnerDep) -> Env
     responses={200: {"description": "HTML report with the figures"}, **NOT_READY},
 )
 def get_job_report(job_id: uuid.UUID, state: StateDep, owner: OwnerDep) -> HTMLResponse:
-    with state.factory() as s:
+    with state.read() as s:
         job = _finished(s, owner, job_id, state.settings.retry_after_s)
         r = s.get(ResultRow, job_id)
         figs = s.scalars(
@@ -230,7 +230,7 @@ def create_comparison(
     format: Annotated[Literal["json", "csv"] | None, Query()] = None,
 ) -> Response | ComparisonPublic:
     raw: list[dict] = []
-    with state.factory() as s:
+    with state.read() as s:
         for jid in dict.fromkeys(body.job_ids):
             job = _finished(s, owner, jid, state.settings.retry_after_s)
             r = s.get(ResultRow, jid)
