@@ -58,6 +58,25 @@ def _rot_err(cur: np.ndarray, tgt: np.ndarray, w) -> np.ndarray:
     return 0.5 * sum(w[i] * np.cross(cur[:, i], tgt[:, i]) for i in range(3))
 
 
+def _blend_targets(d: mujoco.MjData, tab: LimbTable, targets: dict) -> dict:
+    """(pos, rot, weight) -> (pos, rot): a target of weight w < 1 is taken w of the way from
+    the site's current pose (so a limb taken over or let go moves smoothly)."""
+    from scipy.spatial.transform import Rotation
+
+    out = {}
+    for limb, (pos, rot, weight) in targets.items():
+        if weight >= 1.0:
+            out[limb] = (pos, rot)
+            continue
+        s = tab.site_id[limb]
+        cur_p, cur_r = d.site_xpos[s].copy(), d.site_xmat[s].reshape(3, 3).copy()
+        if rot is not None:
+            rel = Rotation.from_matrix(cur_r.T @ rot).as_rotvec()
+            rot = cur_r @ Rotation.from_rotvec(weight * rel).as_matrix()
+        out[limb] = (cur_p + weight * (pos - cur_p), rot)
+    return out
+
+
 def correct_frame(
     m: mujoco.MjModel,
     d: mujoco.MjData,
@@ -80,6 +99,7 @@ def correct_frame(
         if limb.endswith("foot") and off > TOL_M:
             a = tab.qadr[limb][3]
             q[a] = max(q[a], KNEE_MIN_RAD)
+    targets = _blend_targets(d, tab, targets)
     limbs = list(targets)
     cols = np.concatenate([[0, 1, 2], *[tab.dadr[n] for n in limbs]])
     qadr = np.concatenate([[0, 1, 2], *[tab.qadr[n] for n in limbs]])
@@ -95,23 +115,26 @@ def correct_frame(
         mujoco.mj_comPos(m, d)
         worst = 0.0
         rows, errs = [], []
-        for limb, (pos, rot, weight) in targets.items():
+        for limb, (pos, rot) in targets.items():
             s = tab.site_id[limb]
             e_p = pos - d.site_xpos[s]
             if rot is None:  # position only
                 e_r = np.zeros(3)
             else:
                 e_r = _rot_err(d.site_xmat[s].reshape(3, 3), rot, AXIS_W[limb[2:]])
-            worst = max(worst, weight * float(np.linalg.norm(e_p)))
+            worst = max(worst, float(np.linalg.norm(e_p)))
             mujoco.mj_jacSite(m, d, jp, jr, s)
             rot_w = 0.0 if rot is None else ROT_WEIGHT_M
-            rows += [weight * jp[:, cols], weight * rot_w * jr[:, cols]]
-            errs += [weight * e_p, weight * rot_w * e_r]
-        if worst < TOL_M:
-            break
+            rows += [jp[:, cols], rot_w * jr[:, cols]]
+            errs += [e_p, rot_w * e_r]
         jac, err = np.vstack(rows), np.concatenate(errs)
+        if np.abs(err).max() < TOL_M:  # orientation too: a foot left tilted would let the
+            break  # solution depend on whether another target made the loop run
         jw = jac * w
         dq = w * (jw.T @ np.linalg.solve(jw @ jw.T + DAMPING * np.eye(len(err)), err))
         dq *= min(1.0, MAX_STEP / max(float(np.abs(dq).max()), 1e-12))  # no wild DLS steps
-        q[qadr] = np.clip(q[qadr] + dq, lo, hi)
+        q_new = np.clip(q[qadr] + dq, lo, hi)
+        if np.abs(q_new - q[qadr]).max() < 1e-7:
+            break
+        q[qadr] = q_new
     return q, worst
