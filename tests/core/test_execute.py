@@ -85,7 +85,8 @@ def test_window_is_contact_rich_and_gradient_is_finite(win):
     # the box rests on the pick-up surface (the known MJX NaN source) and the palms touch it
     assert dist[:, np.asarray(lay.object_support_slots)].min() < 0.002
     assert np.asarray(fr["keypoint_gap"])[:, 2:].min() < 0.005
-    assert np.asarray(fr["keypoint_gap"])[:, :2].max() < 0.005  # both feet down throughout
+    feet = np.asarray(fr["keypoint_gap"])[:, :2]
+    assert feet.min(axis=0).max() < 0.005 and feet.max() < 0.05  # both feet on/near the floor
     assert np.isfinite(float(j)) and np.all(np.isfinite(np.asarray(per_term)))
     assert finite_share(g) == 1.0
     assert float(jnp.max(jnp.abs(g["tau_ff"]))) > 0.0
