@@ -154,7 +154,13 @@ def _residuals(x, tree, fkp, geo: IkGeometry, pb: IkProblem) -> tuple[jnp.ndarra
     return r, info
 
 
-@partial(jax.jit, static_argnames=("tree", "n_iter"))
+# XLA backend optimisation level 0, measured on the shared 2-core CPU (load ~9.5): compile
+# 19 s vs 34 s at the default level, one 40-iteration solve 1.06 s vs 0.62 s; a draft runs
+# ~12 solves, so a cold draft is ~10 s faster and a warm-cache one ~5 s slower.
+IK_COMPILER_OPTIONS = {"xla_backend_optimization_level": 0}
+
+
+@partial(jax.jit, static_argnames=("tree", "n_iter"), compiler_options=IK_COMPILER_OPTIONS)
 def solve_ik(
     tree: FkTree, fkp: FkParams, geo: IkGeometry, pb: IkProblem, x0: jnp.ndarray, n_iter: int = 40
 ) -> tuple[jnp.ndarray, dict]:
