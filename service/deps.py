@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import anyio
 from fastapi import Depends, Request, Security
 from fastapi.security import APIKeyHeader, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy import Engine
+from sqlalchemy.exc import DBAPIError
 from sqlalchemy.orm import Session, sessionmaker
 
 from service.auth import authenticate
 from service.errors import ApiError
 from service.models import Owner
 from service.settings import Settings
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -28,6 +32,18 @@ class ServiceState:
     def read(self) -> Session:
         """A session for read-only work (never takes SQLite's write lock)."""
         return (self.reader or self.factory)()
+
+    def read_retry(self, fn: Callable[[Session], T]) -> T:
+        """fn(session) in a read session, once more on a fresh connection if the first one
+        turned out dead (PostgreSQL backend terminated or restarted): reads are idempotent."""
+        try:
+            with self.read() as s:
+                return fn(s)
+        except DBAPIError as exc:
+            if not exc.connection_invalidated:
+                raise
+        with self.read() as s:
+            return fn(s)
 
     @property
     def workers(self) -> list[Any]:
@@ -58,8 +74,7 @@ async def current_owner(
         )
 
     def _lookup() -> Owner | None:
-        with state.read() as s:
-            return authenticate(s, key)
+        return state.read_retry(lambda s: authenticate(s, key))
 
     owner = await anyio.to_thread.run_sync(_lookup)
     if owner is None:

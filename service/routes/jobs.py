@@ -103,8 +103,7 @@ def list_jobs(
     responses={200: {"description": "The job"}, **problem_responses(401, 404, 422)},
 )
 def get_job(job_id: uuid.UUID, state: StateDep, owner: OwnerDep) -> JobPublic:
-    with state.read() as s:
-        return job_public(get_owned(s, owner, job_id))
+    return state.read_retry(lambda s: job_public(get_owned(s, owner, job_id)))
 
 
 @router.post(

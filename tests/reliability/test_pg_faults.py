@@ -41,6 +41,17 @@ def _terminate_all(dbname: str) -> int:
     return int(row[0])
 
 
+def _retrying(fn, *args):  # this test's own reads are terminated too: retry them
+    from sqlalchemy.exc import DBAPIError
+
+    for _ in range(20):
+        try:
+            return fn(*args)
+        except DBAPIError:
+            time.sleep(0.2)
+    return fn(*args)
+
+
 def test_terminated_connections_reconnect_no_job_lost(
     pg_db: str, tmp_path: Path, real_spec: dict
 ) -> None:
@@ -62,7 +73,7 @@ def test_terminated_connections_reconnect_no_job_lost(
         codes: Counter = Counter()
         try:
             deadline = time.monotonic() + 2400
-            while not all(terminal(factory, j) for j in ids):
+            while not all(_retrying(terminal, factory, j) for j in ids):
                 assert time.monotonic() < deadline and w.proc.poll() is None, w.log()[-3000:]
                 for jid in ids:
                     codes[client.get(f"/v1/jobs/{jid}", headers=auth_header()).status_code] += 1
@@ -70,8 +81,11 @@ def test_terminated_connections_reconnect_no_job_lost(
         finally:
             stop.set()
             t.join(timeout=10)
+        print(f"backends terminated {sum(killed)} in {len(killed)} rounds; status codes {codes}")
         assert sum(killed) >= 10, killed  # the faults really happened (backends terminated)
         assert set(codes) <= {200, 503} and codes[200] > 0, codes
+        # (every round kills the worker's pooled connections too: idle ones are replaced at
+        # checkout by pool_pre_ping, in-flight ones fail and are retried: "heartbeat failed")
         for jid in ids:
             job = job_row(factory, jid)
             assert job.status == "succeeded", (job.error, w.log()[-3000:])
