@@ -114,18 +114,11 @@ def make_draft(sim, *, horizon: int | None = None) -> Draft:
         check_reach(sim, facts, goal, half)
         tp = task_plan(sim, facts, box0, box_quat, goal)
         goal_quat = tp.goal_quat
-        steps = plan_steps(
-            tp.pick_frame,
-            tp.place_frame,
-            tp.foot_local,
-            spec.task.transport_speed_m_s,
-            sim.stature_m,
-        )
+        speed = spec.task.transport_speed_m_s
+        steps = plan_steps(tp.pick_frame, tp.place_frame, tp.foot_local, speed, sim.stature_m)
         dist = float(np.hypot(*(tp.place_frame[:2] - tp.pick_frame[:2])))
-        what = (
-            f"turning {abs(np.degrees(tp.turn_rad)):.0f} deg and walking {dist:.2f} m at "
-            f"{spec.task.transport_speed_m_s:.2f} m/s"
-        )
+        what = (f"turning {abs(np.degrees(tp.turn_rad)):.0f} deg and walking {dist:.2f} m at "
+                f"{speed:.2f} m/s")  # fmt: skip
         sp = plan_stages(0.0, steps.duration_s, h * dt, what)  # fmt: skip
         kf = Keyframer(sim, facts, scene_boxes(sim), ik_geometry(sim, facts),
                        spec.task.technique, *fk_model(sim.mj_model))  # fmt: skip
@@ -136,6 +129,19 @@ def make_draft(sim, *, horizon: int | None = None) -> Draft:
         diag["draft_s"] = time.perf_counter() - t_start
         return _infeasible(sim, t, str(exc), goal, goal_quat, diag)
     tl = build_timeline(t, sp, keys, info["grasp"], tp, steps, sim, facts, info["free_palms"])
+    draft = _assemble(sim, t, tl, sp, goal, goal_quat)
+    diag.update(info["keyframes"] and {"keyframes": info["keyframes"]})
+    diag["gait"] = tl.gait
+    diag.update(draft.diagnostics)
+    diag.update(diagnostics(sim, draft, tl))
+    diag["draft_s"] = time.perf_counter() - t_start
+    return draft.with_diagnostics(diag)
+
+
+def _assemble(sim, t, tl, sp, goal, goal_quat) -> Draft:
+    """Corrected qpos, qvel, contact schedule, gates, T_rel and events -> a feasible Draft
+    (diagnostics hold the limb-correction residuals only)."""
+    dt = float(t[1] - t[0])
     qpos, track_err = _correct_all(sim, tl)
     qvel = _qvel(sim.mj_model, qpos, dt)
     events = {k: int(np.ceil(v / dt - 1e-9)) for k, v in tl.events_s.items()}
@@ -146,19 +152,14 @@ def make_draft(sim, *, horizon: int | None = None) -> Draft:
     a = sim.object_qpos_adr
     rel_pos, rel_quat = relative_transforms(site_pos, site_mat, qpos[:, a : a + 3],
                                             qpos[:, a + 3 : a + 7])  # fmt: skip
-    draft = Draft(
+    track = {"limb_track_err_max_m": float(track_err.max()),
+             "limb_track_err_frames_over_1mm": int(np.sum(track_err > 1e-3))}  # fmt: skip
+    return Draft(
         t_s=t, qpos=qpos, qvel=qvel, contacts=contacts, gates=phase_gates(t, contacts),
         t_rel_pos=rel_pos, t_rel_quat=rel_quat, stage_names=sp.names, stage_bounds_s=sp.bounds_s,
         events=events, goal_pos=goal, goal_quat=goal_quat, feasible=True, reason="",
-        diagnostics={},
+        diagnostics=track,
     )  # fmt: skip
-    diag.update(info["keyframes"] and {"keyframes": info["keyframes"]})
-    diag["gait"] = tl.gait
-    diag["limb_track_err_max_m"] = float(track_err.max())
-    diag["limb_track_err_frames_over_1mm"] = int(np.sum(track_err > 1e-3))
-    diag.update(diagnostics(sim, draft, tl))
-    diag["draft_s"] = time.perf_counter() - t_start
-    return draft.with_diagnostics(diag)
 
 
 def _keypoint_frames(sim, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -84,29 +84,30 @@ def _sites(sim, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             np.array([d.site(n).xmat.reshape(3, 3).copy() for n in PALMS]))  # fmt: skip
 
 
-def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray], dict]:
-    """Keyframe vectors x (35,) local to their stance frames, by name, and the grasp
-    (palm-in-box) relative poses."""
-    f, sim = kf.facts, kf.sim
-    mass = sim.spec.object.resolved_mass_kg()
-    rot0 = quat_rot(tp.box_quat)
-    rot1 = rz(tp.turn_rad) @ rot0  # the box after the turn
-    keys: dict[str, np.ndarray] = {}
-    report: dict = {}
+class _Runner:
+    """Solves one named keyframe after another, keeping the results and a per-key report."""
 
-    def run(name, frame, box_pos, box_rot, palms, full_rot, load, prior, x0, hold_root=False):
+    def __init__(self, kf: Keyframer, tp: TaskPlan):
+        self.kf, self.tp = kf, tp
+        self.keys: dict[str, np.ndarray] = {}
+        self.report: dict = {}
+
+    def run(self, name, frame, box_pos, box_rot, palms, full_rot, load, prior, x0,
+            hold_root=False) -> np.ndarray:  # fmt: skip
+        kf, tp = self.kf, self.tp
         pb = kf.base(frame, box_pos, box_rot, tp.box_half, prior)
         if hold_root:  # only the arms open/close: the root stays where x0 has it
             pb["lo"][:6] = np.maximum(pb["lo"][:6], x0[:6] - HOLD_ROOT_TOL)
             pb["hi"][:6] = np.minimum(pb["hi"][:6], x0[:6] + HOLD_ROOT_TOL)
-        kf.set_feet(pb, point_to_local(frame, tp.feet(frame)), f.foot_rot)
+        kf.set_feet(pb, point_to_local(frame, tp.feet(frame)), kf.facts.foot_rot)
         kf.set_palms(pb, point_to_local(frame, palms[0]), rot_to_local(frame, palms[1]),
                      full_rot, load)  # fmt: skip
         x, info = kf.solve(pb, x0)
         err = info["site_err_m"]
-        report[name] = {"feet_err_m": float(err[:2].max()), "palm_err_m": float(err[2:].max()),
-                        "com_off_m": float(info["com_off_m"]),
-                        "min_clear_m": float(info["min_clear_m"])}  # fmt: skip
+        self.report[name] = {"feet_err_m": float(err[:2].max()),
+                             "palm_err_m": float(err[2:].max()),
+                             "com_off_m": float(info["com_off_m"]),
+                             "min_clear_m": float(info["min_clear_m"])}  # fmt: skip
         if err.max() > SITE_TOL_M:
             which = "hands" if err[2:].max() >= err[:2].max() else "feet"
             raise Infeasible(
@@ -114,60 +115,80 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
                 f"(miss {100 * err.max():.0f} cm) - box at ({box_pos[0]:.2f}, {box_pos[1]:.2f}, "
                 f"{box_pos[2]:.2f}) m is out of reach from the stance"
             )
-        keys[name] = x
+        self.keys[name] = x
         return x
 
+
+def _grasp(r: _Runner, stand: np.ndarray, prior: dict) -> tuple[np.ndarray, dict]:
+    """Grasp keyframe (palms on the side faces, normals only), then the palm-in-box poses."""
+    sim, tp = r.kf.sim, r.tp
+    rot0 = quat_rot(tp.box_quat)
     face, axis = grasp_faces(tp)
-    stand = stand_local(sim)
     _, stand_rot = _sites(sim, sim.qpos_stand)  # palm frames of the stand pose (yaw 0)
-    pick, place = tp.pick_frame, tp.place_frame
-    palm0 = (tp.box0 + face @ rot0.T, rot_to_world(pick, stand_rot))
-    lift_prior = TECHNIQUE_PRIOR[kf.technique]
+    palm0 = (tp.box0 + face @ rot0.T, rot_to_world(tp.pick_frame, stand_rot))
     x0 = stand.copy()
     x0[2] -= 0.15
-    x = run("grasp", pick, tp.box0, rot0, palm0, False, 0.0, lift_prior, x0)
-    sp, sr = _sites(sim, world_qpos(sim, pick, x, sim.qpos_stand))
+    x = r.run("grasp", tp.pick_frame, tp.box0, rot0, palm0, False, 0.0, prior, x0)
+    sp, sr = _sites(sim, world_qpos(sim, tp.pick_frame, x, sim.qpos_stand))
     rel_pos = (sp - tp.box0) @ rot0  # palm-in-box poses, snapped onto the faces
     rel_pos[:, int(axis)] = face[:, int(axis)]
-    rel_rot = np.einsum("ji,pjk->pik", rot0, sr)
-    grasp = {"rel_pos": rel_pos, "rel_rot": rel_rot}
+    return x, {"rel_pos": rel_pos, "rel_rot": np.einsum("ji,pjk->pik", rot0, sr)}
 
-    def palms(box_pos, box_rot, open_m=0.0):
-        return _palm_targets(box_pos, box_rot, rel_pos, rel_rot, open_m)
 
-    run("pregrasp", pick, tp.box0, rot0, palms(tp.box0, rot0, PALM_OPEN_M), True, 0.0,
-        lift_prior, x, hold_root=True)  # fmt: skip
-    lift_box = tp.box0 + np.array([0, 0, 0.05])
-    x = run("lift", pick, lift_box, rot0, palms(lift_box, rot0), True, mass, lift_prior, x)
-    carry_box = pick_carry_box(tp)
-    rise_box = 0.5 * (lift_box + carry_box)
-    x = run("rise", pick, rise_box, rot0, palms(rise_box, rot0), True, mass, lift_prior, x)
-    # upright keyframes start from the stand pose (from the lift pose LM stays crouched)
-    x = run("carry", pick, carry_box, rot0, palms(carry_box, rot0), True, mass, UPRIGHT_PRIOR,
-            stand)  # fmt: skip
-    arrive = tp.place_via[0]
-    x = run("carry_end", place, arrive, rot1, palms(arrive, rot1), True, mass, UPRIGHT_PRIOR,
-            x)  # fmt: skip
-    for i, p in enumerate(tp.place_via[1:]):
-        x = run(f"place_{i}", place, p, rot1, palms(p, rot1), True, mass, UPRIGHT_PRIOR, x)
-    x = run("release", place, tp.goal, rot1, palms(tp.goal, rot1, PALM_OPEN_M), True, 0.0,
-            UPRIGHT_PRIOR, x, hold_root=True)  # fmt: skip
-    # withdraw: open palms drawn back over the worker's side of the platform edge before the
-    # arms lower (otherwise they would sweep down through the platform)
-    back = palms(tp.goal, rot1, PALM_OPEN_M)
-    local = point_to_local(place, back[0])
+def _retreat(r: _Runner, palms_open: tuple, rot1: np.ndarray, x: np.ndarray) -> dict:
+    """Withdraw: open palms drawn back over the worker's side of the platform edge; lower: hands
+    straight down behind the edge, below its top (else the arms would sweep down through the
+    platform). Returns the two palm position targets (world)."""
+    tp, place = r.tp, r.tp.place_frame
+    local = point_to_local(place, palms_open[0])
     local[:, 0] = min(local[:, 0].min(), tp.foot_local[:, 0].mean() + WITHDRAW_AHEAD_M)
     local[:, 2] += 0.03
-    free_palms = {"withdraw": point_to_world(place, local)}
-    x = run("withdraw", place, tp.goal, rot1, (free_palms["withdraw"], back[1]), None, 0.0,
-            UPRIGHT_PRIOR, x)  # fmt: skip
-    # lower: hands straight down behind the platform edge, below its top, before hanging
-    local[:, 2] = min(local[:, 2].min() - 0.2, 0.45 * sim.stature_m)
-    free_palms["lower"] = point_to_world(place, local)
-    run("lower", place, tp.goal, rot1, (free_palms["lower"], back[1]), None, 0.0,
-        UPRIGHT_PRIOR, x)  # fmt: skip
-    keys["stand"] = stand
-    return keys, {"grasp": grasp, "keyframes": report, "free_palms": free_palms}
+    free = {"withdraw": point_to_world(place, local)}
+    x = r.run("withdraw", place, tp.goal, rot1, (free["withdraw"], palms_open[1]), None, 0.0,
+              UPRIGHT_PRIOR, x)  # fmt: skip
+    local[:, 2] = min(local[:, 2].min() - 0.2, 0.45 * r.kf.sim.stature_m)
+    free["lower"] = point_to_world(place, local)
+    r.run("lower", place, tp.goal, rot1, (free["lower"], palms_open[1]), None, 0.0,
+          UPRIGHT_PRIOR, x)  # fmt: skip
+    return free
+
+
+def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray], dict]:
+    """Keyframe vectors x (35,) local to their stance frames, by name, and the grasp
+    (palm-in-box) relative poses, per-key report and retreat palm targets."""
+    mass = kf.sim.spec.object.resolved_mass_kg()
+    rot0 = quat_rot(tp.box_quat)
+    rot1 = rz(tp.turn_rad) @ rot0  # the box after the turn
+    pick, place = tp.pick_frame, tp.place_frame
+    r = _Runner(kf, tp)
+    stand = stand_local(kf.sim)
+    lift_prior = TECHNIQUE_PRIOR[kf.technique]
+    x, grasp = _grasp(r, stand, lift_prior)
+
+    def palms(box_pos, box_rot, open_m=0.0):
+        return _palm_targets(box_pos, box_rot, grasp["rel_pos"], grasp["rel_rot"], open_m)
+
+    r.run("pregrasp", pick, tp.box0, rot0, palms(tp.box0, rot0, PALM_OPEN_M), True, 0.0,
+          lift_prior, x, hold_root=True)  # fmt: skip
+    lift_box = tp.box0 + np.array([0, 0, 0.05])
+    x = r.run("lift", pick, lift_box, rot0, palms(lift_box, rot0), True, mass, lift_prior, x)
+    carry_box = pick_carry_box(tp)
+    rise_box = 0.5 * (lift_box + carry_box)
+    x = r.run("rise", pick, rise_box, rot0, palms(rise_box, rot0), True, mass, lift_prior, x)
+    # upright keyframes start from the stand pose (from the lift pose LM stays crouched)
+    x = r.run("carry", pick, carry_box, rot0, palms(carry_box, rot0), True, mass,
+              UPRIGHT_PRIOR, stand)  # fmt: skip
+    arrive = tp.place_via[0]
+    x = r.run("carry_end", place, arrive, rot1, palms(arrive, rot1), True, mass,
+              UPRIGHT_PRIOR, x)  # fmt: skip
+    for i, p in enumerate(tp.place_via[1:]):
+        x = r.run(f"place_{i}", place, p, rot1, palms(p, rot1), True, mass, UPRIGHT_PRIOR, x)
+    opened = palms(tp.goal, rot1, PALM_OPEN_M)
+    x = r.run("release", place, tp.goal, rot1, opened, True, 0.0, UPRIGHT_PRIOR, x,
+              hold_root=True)  # fmt: skip
+    free = _retreat(r, opened, rot1, x)
+    r.keys["stand"] = stand
+    return r.keys, {"grasp": grasp, "keyframes": r.report, "free_palms": free}
 
 
 def pick_carry_box(tp: TaskPlan) -> np.ndarray:
