@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import mujoco
@@ -22,6 +23,7 @@ from core.draft.track import ROOT_W, correct_frame, limb_table
 from core.draft.types import Draft
 
 UNTARGETED_DECAY = 0.9  # per frame
+COLLISION_INFEASIBLE_M = 0.01  # body-scene penetration that makes a draft infeasible
 
 
 def _infeasible(sim, t, reason: str, goal, goal_quat, diag: dict) -> Draft:
@@ -135,7 +137,23 @@ def make_draft(sim, *, horizon: int | None = None) -> Draft:
     diag.update(draft.diagnostics)
     diag.update(diagnostics(sim, draft, tl))
     diag["draft_s"] = time.perf_counter() - t_start
-    return draft.with_diagnostics(diag)
+    return _collision_verdict(draft.with_diagnostics(diag))
+
+
+def _collision_verdict(draft: Draft) -> Draft:
+    """A draft whose body passes more than COLLISION_INFEASIBLE_M into the scene is no plan:
+    feasible=False with the body part, surface, time and stage (the arrays stay for viewing)."""
+    g = draft.diagnostics
+    depth = -g["min_clearance_body_scene_m"]
+    if depth <= COLLISION_INFEASIBLE_M:
+        return draft
+    part, surface = g["min_clearance_pair"].replace("_geom", "").split("/")
+    t = float(draft.t_s[g["min_clearance_frame"]])
+    i = int(np.searchsorted(draft.stage_bounds_s, t, side="right")) - 1
+    stage = draft.stage_names[min(max(i, 0), len(draft.stage_names) - 1)]
+    reason = (f"no collision-free motion found: the worker's {part} passes {100 * depth:.0f} cm "
+              f"into the {surface} at t = {t:.1f} s ({stage})")  # fmt: skip
+    return dataclasses.replace(draft, feasible=False, reason=reason)
 
 
 def _assemble(sim, t, tl, sp, goal, goal_quat) -> Draft:

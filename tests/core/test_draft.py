@@ -295,3 +295,24 @@ def test_fk_matches_mujoco_kinematics(nominal):
         np.testing.assert_allclose(np.asarray(out["site_xpos"]), d.site_xpos, atol=1e-4)
         np.testing.assert_allclose(np.asarray(out["geom_xpos"]), d.geom_xpos, atol=1e-4)
         np.testing.assert_allclose(np.asarray(out["xipos"]), d.xipos, atol=1e-4)
+
+
+def test_scene_collision_beyond_1cm_makes_the_draft_infeasible(nominal):
+    # The verdict on the nominal draft's own diagnostics, then on the same draft with its
+    # clearance replaced by a 3 cm penetration of the right upper arm into the platform at
+    # frame 240 (t = 8.0 s, inside `place` 6.8-8.1 s).
+    import dataclasses
+
+    from core.draft.drafter import _collision_verdict
+
+    _, d = nominal
+    assert _collision_verdict(d).feasible
+    hit = {"min_clearance_body_scene_m": -0.03, "min_clearance_frame": 240,
+           "min_clearance_pair": "r_upper_arm_geom/platform"}  # fmt: skip
+    diag = {**d.diagnostics, **hit}
+    bad = _collision_verdict(dataclasses.replace(d, diagnostics=diag))
+    assert not bad.feasible
+    assert "r_upper_arm passes 3 cm into the platform at t = 8.0 s" in bad.reason
+    assert (
+        f"({d.stage_names[int(np.searchsorted(d.stage_bounds_s, 8.0, 'right')) - 1]})" in bad.reason
+    )
