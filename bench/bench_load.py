@@ -8,7 +8,8 @@ per-owner queue cap must get 429 and every job that got a 202 must still be stor
     .venv/bin/python bench/bench_load.py --rate 200 --duration 30 --workers 1
 
 Prints one JSON object: p50/p95/p99/max latency [ms] (from send, and from the scheduled send
-time, which also counts client lag), error count and rate, achieved rate, cap results.
+time, which also counts client lag), error count and rate, achieved rate, the API process's CPU
+time per request (independent of what else loads the machine), cap results.
 """
 
 from __future__ import annotations
@@ -44,8 +45,8 @@ def free_port() -> int:
 @contextmanager
 def start_server(
     data_dir: Path, db_url: str | None = None, workers: int = 0, env: dict[str, str] | None = None
-) -> Iterator[str]:
-    """`exechoi serve` on a free loopback port; yields its base URL once /healthz answers."""
+) -> Iterator[tuple[str, int]]:
+    """`exechoi serve` on a free loopback port; yields (base URL, pid) once /healthz answers."""
     port = free_port()
     full_env = {
         **os.environ,
@@ -72,7 +73,7 @@ def start_server(
             if time.monotonic() > deadline:
                 raise RuntimeError("serve did not answer /healthz within 90 s")
             time.sleep(0.2)
-        yield base
+        yield base, proc.pid
     finally:
         proc.terminate()
         try:
@@ -81,6 +82,13 @@ def start_server(
             proc.kill()
             proc.wait(timeout=10)
         log.close()
+
+
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process (all its threads) from /proc."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _pct(xs: list[float], q: float) -> float | None:
@@ -188,7 +196,7 @@ def run_bench(rate: float, duration: float, workers: int, db_url: str | None) ->
     cap = 5
     with tempfile.TemporaryDirectory(prefix="bench-load-") as d:
         env = {"EXECHOI_MAX_QUEUED_PER_OWNER": str(cap)}
-        with start_server(Path(d), db_url, workers, env) as base:
+        with start_server(Path(d), db_url, workers, env) as (base, pid):
             jobs = [submit(base, KEY_A, spec, f"load {i}").json()["id"] for i in range(3)]
             if workers:  # wait until a real job is running
                 deadline = time.monotonic() + 300
@@ -197,7 +205,11 @@ def run_bench(rate: float, duration: float, workers: int, db_url: str | None) ->
                     .json()["status"] == "running" for j in jobs
                 ):  # fmt: skip
                     time.sleep(1)
+            cpu0 = cpu_s(pid)
             load = asyncio.run(status_load(base, KEY_A, jobs, rate, duration))
+            # what one status read costs the API process, whatever else loads the machine
+            cpu_ms = (cpu_s(pid) - cpu0) / load["requests"] * 1e3
+            load["server_cpu_ms_per_request"] = round(cpu_ms, 2)
             auth = {"Authorization": f"Bearer {KEY_A}"}
             states = [httpx.get(f"{base}/v1/jobs/{j}", headers=auth).json()["status"] for j in jobs]
             cap_res = cap_check(base, KEY_B, spec, cap, extra=3)

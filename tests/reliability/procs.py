@@ -173,7 +173,7 @@ def served_http(tmp_path: Path, **env: str) -> Iterator[tuple[str, int, Any]]:
     engine = db.make_engine(url)
     keys = {"EXECHOI_API_KEYS": KEYS, **env}
     try:
-        with start_server(tmp_path, url, 0, keys) as base:
+        with start_server(tmp_path, url, 0, keys) as (base, _):
             host, port = base.removeprefix("http://").split(":")
             yield host, int(port), db.session_factory(engine)
     finally:

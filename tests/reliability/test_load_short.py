@@ -17,7 +17,7 @@ pytestmark = pytest.mark.timeout(180)
 def test_status_reads_at_200_per_s_zero_errors_and_cap(tmp_path: Path, small_spec_data) -> None:
     cap = 4
     env = {"EXECHOI_MAX_QUEUED_PER_OWNER": str(cap)}
-    with start_server(tmp_path, None, 0, env) as base:
+    with start_server(tmp_path, None, 0, env) as (base, _):
         jobs = [submit(base, KEY_A, small_spec_data, f"load {i}").json()["id"] for i in range(3)]
         res = asyncio.run(status_load(base, KEY_A, jobs, rate_hz=200, duration_s=3))
         assert res["requests"] == 600 and res["errors"] == 0, res
