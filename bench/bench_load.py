@@ -118,14 +118,19 @@ async def status_load(
     limits = httpx.Limits(max_connections=max_in_flight, max_keepalive_connections=max_in_flight)
     timeout = httpx.Timeout(10.0, pool=None)  # waiting for a free connection is not an error
     queue: asyncio.Queue[tuple[int, float]] = asyncio.Queue()
+    unsent = 0
     async with httpx.AsyncClient(base_url=base, headers=headers, limits=limits,
                                  timeout=timeout) as client:  # fmt: skip
 
         async def sender() -> None:
+            nonlocal unsent
             while True:
                 i, due = await queue.get()
                 if i < 0:
                     return
+                if time.perf_counter() > hard_stop:  # the run is bounded: skip, count it
+                    unsent += 1
+                    continue
                 await asyncio.sleep(max(0.0, due - time.perf_counter()))
                 t = time.perf_counter()
                 try:
@@ -141,6 +146,7 @@ async def status_load(
                     errors[code] = errors.get(code, 0) + 1
 
         t0 = time.perf_counter() + 0.2
+        hard_stop = t0 + MAX_DURATION_S
         for i in range(n):
             queue.put_nowait((i, t0 + i / rate_hz))
         for _ in range(max_in_flight):
@@ -149,7 +155,8 @@ async def status_load(
         wall = time.perf_counter() - t0
     n_err = sum(errors.values())
     return {
-        "requests": n, "rate_target_hz": rate_hz, "rate_achieved_hz": round(n / wall, 1),
+        "requests": n - unsent, "unsent_at_60s": unsent, "rate_target_hz": rate_hz,
+        "rate_achieved_hz": round((n - unsent) / wall, 1),
         "duration_s": round(wall, 2), "in_flight_max": max_in_flight, "errors": n_err,
         "error_rate": round(n_err / max(n, 1), 5), "error_kinds": errors,
         "p50_ms": _pct(lat_ms, 0.50), "p95_ms": _pct(lat_ms, 0.95), "p99_ms": _pct(lat_ms, 0.99),
@@ -208,7 +215,7 @@ def run_bench(rate: float, duration: float, workers: int, db_url: str | None) ->
             cpu0 = cpu_s(pid)
             load = asyncio.run(status_load(base, KEY_A, jobs, rate, duration))
             # what one status read costs the API process, whatever else loads the machine
-            cpu_ms = (cpu_s(pid) - cpu0) / load["requests"] * 1e3
+            cpu_ms = (cpu_s(pid) - cpu0) / max(load["requests"], 1) * 1e3
             load["server_cpu_ms_per_request"] = round(cpu_ms, 2)
             auth = {"Authorization": f"Bearer {KEY_A}"}
             states = [httpx.get(f"{base}/v1/jobs/{j}", headers=auth).json()["status"] for j in jobs]
