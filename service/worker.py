@@ -52,6 +52,7 @@ log = logging.getLogger("exechoi.worker")
 FAULT_ENV = "EXECHOI_FAULT_INJECT"
 FAULTS = frozenset({"", "crash_after_progress", "nan_result"})
 DB_RETRY_S = (0.5, 1.0, 2.0, 4.0, 8.0)
+LOCAL_WORKER_NICE = 10  # serve's spawned workers: status reads stay fast while jobs run
 
 
 def fault_injected() -> str:
@@ -290,11 +291,14 @@ def worker_main(
     stop_event: Any = None,
     max_jobs: int | None = None,
     job_timeout_s: float | None = 3600.0,
+    nice: int = 0,
 ) -> None:
     """The worker loop: reap, claim, run, repeat until stop_event is set, SIGTERM arrives, or
     max_jobs are done. stop_event is an in-process threading.Event (a multiprocessing Event
     can deadlock its setter when a waiting process is killed, so processes get SIGTERM)."""
     stop_event = stop_event or threading.Event()
+    if nice:
+        os.nice(nice)  # local workers yield the CPU to the HTTP process they share a host with
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, lambda *_: stop_event.set())
     logging.basicConfig(level=logging.INFO, format="%(asctime)s worker %(message)s")
@@ -377,7 +381,7 @@ class LocalWorkers:
         p = self.ctx.Process(
             target=worker_main,
             args=(self.db_url,),
-            kwargs=self.worker_kw,
+            kwargs={"nice": LOCAL_WORKER_NICE, **self.worker_kw},
             name=f"exechoi-worker-{i}",
             daemon=True,
         )
