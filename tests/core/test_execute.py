@@ -94,10 +94,10 @@ def test_window_is_contact_rich_and_gradient_is_finite(win):
 
 @pytest.mark.xfail(
     strict=True,
-    reason="measured 2026-12-12 (float32, eps 1e-2): AD/FD agree in sign on 3 of 4 entries but "
-    "AD is ~15x smaller (-0.39 vs -6.7, -0.13 vs -1.87, 0.40 vs 3.79) and the elbow entry's "
-    "FD is -83 (a jump); not yet explained (contact activation has no gradient in MJX, the "
-    "4-iteration solver is not converged). Needs the float64 check. See the Module B report.",
+    reason="known mismatch, measured 2026-12-12 (float32, eps 1e-2): AD is 10-30x smaller than "
+    "FD (e.g. AD -0.28 vs FD 9.80, -0.31 vs -7.44) and the signs differ on some entries; FD "
+    "looks discontinuous (contact activation has no gradient in MJX; the 4-iteration solver "
+    "is not converged). Needs the float64 check. See the Module B report.",
 )
 def test_gradient_matches_central_differences(win):
     # Entries (step k, actuator i) in limit units; ε = 1e-2 of the limit (J ≈ 1.4e3 has a
