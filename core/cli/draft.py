@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from core.cli.validate import load_or_exit
+from core.cli.validate import build_or_exit, load_or_exit
 
 EXIT_INFEASIBLE = 3
 
@@ -44,15 +44,8 @@ def draft(
     """Draft the variant kinematically (Module A). Exit 3 when the task is infeasible."""
     spec = load_or_exit(spec_path)
     from core.draft import make_draft
-    from core.model import build
-    from core.scene.errors import BuildError
 
-    try:
-        sim = build(spec, base_dir=spec_path.parent)
-    except BuildError as exc:
-        for line in exc.problems:
-            typer.echo(f"{spec_path}: {line}", err=True)
-        raise typer.Exit(2) from None
+    sim = build_or_exit(spec, spec_path)
     d = make_draft(sim)
     save_draft(d, out)
     if not d.feasible:

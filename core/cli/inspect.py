@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from core.cli.validate import err, load_or_exit
+from core.cli.validate import build_or_exit, err, load_or_exit
 
 GL_BACKENDS = ("egl", "osmesa")
 
@@ -103,14 +103,7 @@ def inspect(
 ) -> None:
     """Build the spec's humanoid + scene model and print its facts."""
     spec = load_or_exit(spec_path)
-    from core.model import BuildError, build
-
-    try:
-        sim = build(spec, base_dir=spec_path.parent)
-    except BuildError as exc:
-        for line in exc.problems:
-            err.print(f"{spec_path}: {line}", markup=False, highlight=False)
-        raise typer.Exit(2) from None
+    sim = build_or_exit(spec, spec_path)
     facts = model_facts(sim)
     if png is not None:
         skipped = _render_png(sim, png)

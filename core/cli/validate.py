@@ -23,6 +23,18 @@ def load_or_exit(path: Path):
         raise typer.Exit(2) from None
 
 
+def build_or_exit(spec, spec_path: Path):
+    """Build the spec's model or print one line per BuildError problem and exit with code 2."""
+    from core.model import BuildError, build
+
+    try:
+        return build(spec, base_dir=spec_path.parent)
+    except BuildError as exc:
+        for line in exc.problems:
+            err.print(f"{spec_path}: {line}", markup=False, highlight=False)
+        raise typer.Exit(2) from None
+
+
 def validate(
     specs: list[Path] = typer.Argument(..., help="YAML or JSON variant spec files"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="print only the hash per spec"),
