@@ -110,6 +110,8 @@ def make_step(lay: Layout, substeps: int, controller: Controller | None) -> Call
         out = frame_facts(lay, m_k, d)
         out.update(qpos=d.qpos, qvel=d.qvel, tau=tau, power_pos_w=power)
         out["finite"] = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+        if controller is not None:
+            out["ctrl_state"] = cstate  # stacked over k: the nets' per-step outputs (losses)
         return (d, cstate), out
 
     return step
@@ -139,7 +141,8 @@ def rollout(
 
     Returns:
       Stacked per-step outputs (leading axis H, frames 1..H): frame_facts keys plus qpos, qvel,
-      tau (mean over substeps, N·m / N), power_pos_w, finite.
+      tau (mean over substeps, N·m / N), power_pos_w, finite; with a controller also
+      ctrl_state (its state after each step, stacked; pop it before with_frame0).
     """
     step = make_step(lay, substeps, controller)
     body = jax.checkpoint(lambda c, xs: step(sa, params.get("ctrl"), c, xs))
