@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -37,6 +37,18 @@ class Settings(BaseSettings):
     )
     sse_poll_s: float = Field(0.25, gt=0.01, le=10.0)
     run_migrations: bool = Field(True, description="alembic upgrade head at start-up")
+    executor: str = Field(
+        "local",
+        description="where a sweep's batch tasks run: local (in the worker) | ray (the cluster "
+        "at RAY_ADDRESS, else a local Ray on 127.0.0.1; trusted networks only)",
+    )
+
+    @field_validator("executor", mode="before")
+    @classmethod
+    def _executor(cls, v: object) -> str:
+        from core.evaluate.executors import executor_name
+
+        return executor_name(str(v))
 
     def db_url(self) -> str:
         """The database URL, defaulting to a SQLite file under the data dir."""

@@ -53,6 +53,38 @@ FAULT_ENV = "EXECHOI_FAULT_INJECT"
 FAULTS = frozenset({"", "crash_after_progress", "nan_result"})
 DB_RETRY_S = (0.5, 1.0, 2.0, 4.0, 8.0)
 LOCAL_WORKER_NICE = 10  # serve's spawned workers: status reads stay fast while jobs run
+EXECUTOR_ENV = "EXECHOI_EXECUTOR"  # where sweep batches run: local (default) | ray
+# GPU memory policy of a worker process (the only JAX process on its GPU): allocate on demand
+# (no 75 % grab at start, so a second process or Ray's object store on the host is not starved)
+# up to 90 % of the card; core.evaluate.batch plans batch sizes from what is left of that.
+XLA_GPU_DEFAULTS = {
+    "XLA_PYTHON_CLIENT_PREALLOCATE": "false",
+    "XLA_PYTHON_CLIENT_MEM_FRACTION": "0.9",
+}
+NVIDIA_PROC = "/proc/driver/nvidia/gpus"
+
+
+def host_gpus(proc_dir: str = NVIDIA_PROC, environ: dict[str, str] | None = None) -> list[str]:
+    """The GPUs a worker of this host may be pinned to: CUDA_VISIBLE_DEVICES's entries when set,
+    else one index per NVIDIA device the driver lists (none without the driver)."""
+    env = os.environ if environ is None else environ
+    visible = env.get("CUDA_VISIBLE_DEVICES")
+    if visible is not None:
+        return [v.strip() for v in visible.split(",") if v.strip() and v.strip() != "-1"]
+    try:
+        return [str(i) for i in range(len(os.listdir(proc_dir)))]
+    except OSError:
+        return []
+
+
+def worker_env(index: int | None, gpus: list[str]) -> dict[str, str]:
+    """Environment of local worker `index`: the XLA GPU memory policy and, on a GPU host, one
+    GPU per worker process (CUDA_VISIBLE_DEVICES = its GPU; workers beyond the GPU count share
+    round-robin, which serve warns about)."""
+    env = dict(XLA_GPU_DEFAULTS)
+    if index is not None and gpus:
+        env["CUDA_VISIBLE_DEVICES"] = gpus[index % len(gpus)]
+    return env
 
 
 def fault_injected() -> str:
@@ -292,11 +324,20 @@ def worker_main(
     max_jobs: int | None = None,
     job_timeout_s: float | None = 3600.0,
     nice: int = 0,
+    executor: str | None = None,
+    env: dict[str, str] | None = None,
 ) -> None:
     """The worker loop: reap, claim, run, repeat until stop_event is set, SIGTERM arrives, or
     max_jobs are done. stop_event is an in-process threading.Event (a multiprocessing Event
     can deadlock its setter when a waiting process is killed, so processes get SIGTERM)."""
     stop_event = stop_event or threading.Event()
+    for k, v in (env or XLA_GPU_DEFAULTS).items():  # before JAX loads (with core.runner)
+        if k == "CUDA_VISIBLE_DEVICES":
+            os.environ[k] = v
+        else:
+            os.environ.setdefault(k, v)
+    if executor is not None:  # the executor hand-off: core.evaluate reads EXECHOI_EXECUTOR
+        os.environ[EXECUTOR_ENV] = executor
     if nice:
         os.nice(nice)  # local workers yield the CPU to the HTTP process they share a host with
     if threading.current_thread() is threading.main_thread():
@@ -307,7 +348,12 @@ def worker_main(
     factory = session_factory(engine)
     wid = new_worker_id()
     fault_injected()  # an unknown EXECHOI_FAULT_INJECT value stops the worker at start
-    log.info("worker %s started on %s", wid, engine.url.render_as_string(hide_password=True))
+    from core.evaluate.executors import executor_name
+
+    ex = executor_name()  # so does an unknown EXECHOI_EXECUTOR (the message names it)
+    log.info("worker %s started on %s (executor %s, GPU %s)", wid,
+             engine.url.render_as_string(hide_password=True), ex,
+             os.environ.get("CUDA_VISIBLE_DEVICES", "all"))  # fmt: skip
     done, backoff = 0, 0
     loop = _Loop(factory, wid, lease_s, reaper_interval_s)
     try:
@@ -375,13 +421,17 @@ class LocalWorkers:
         self.ctx = mp.get_context("spawn")
         self.stopping = False
         self.db_url, self.worker_kw = db_url, worker_kw
+        self.gpus = host_gpus()
+        if self.gpus and n > len(self.gpus):
+            log.warning("%d local workers on %d GPUs: workers share GPUs (one per GPU is best)",
+                        n, len(self.gpus))  # fmt: skip
         self.procs: list[Any] = [self._spawn(i) for i in range(n)]
 
     def _spawn(self, i: int) -> Any:
         p = self.ctx.Process(
             target=worker_main,
             args=(self.db_url,),
-            kwargs={"nice": LOCAL_WORKER_NICE, **self.worker_kw},
+            kwargs={"nice": LOCAL_WORKER_NICE, "env": worker_env(i, self.gpus), **self.worker_kw},
             name=f"exechoi-worker-{i}",
             daemon=True,
         )

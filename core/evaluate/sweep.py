@@ -10,6 +10,7 @@ height (scene.clearance_offset_m = δ is recorded in the cell spec).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections import Counter
@@ -50,44 +51,82 @@ def cell_spec(
     return parse_spec(json.loads(json.dumps(data)))
 
 
-def _jobs(spec, axes, replays, seed, window, draft_fn, progress) -> tuple[list, list, Any]:
-    """One job per (cell, replay), all executing the nominal draft."""
-    from core.evaluate.prep import draft_for, make_job, model_arrays
-    from core.execute.layout import make_draft_arrays
-    from core.model import build
-    from core.runner import Infeasible
-
-    sim0 = build(spec)
-    draft = draft_for(sim0, window, draft_fn)
-    if not draft.feasible:
-        raise Infeasible(draft.reason)
-    lay0, _ = model_arrays(sim0)
-    da = make_draft_arrays(sim0, lay0, draft)
-    cells, jobs = [], []
+def sweep_trials(axes: dict[str, list[float]], replays: int) -> list[dict[str, Any]]:
+    """The grid as trial descriptors, one per (cell, replay), cells in [clearance][mass][friction]
+    order: {"cell", "replay", "mass_kg", "friction", "clearance_offset_m"}."""
     grid = [
         (c, m, f)
         for c in axes["clearance_offset_m"]
         for m in axes["mass_kg"]
         for f in axes["friction"]
     ]
-    for ci, (c, m, f) in enumerate(grid):
-        sim = build(cell_spec(spec, m, f, c))
-        lay, sa = model_arrays(sim)
-        if lay.key() != lay0.key():
-            raise SpecError(
-                [
-                    f"sweep: cell mass={m} friction={f} clearance={c} changes the "
-                    "model's contact structure"
-                ]
-            )
-        cells.append({"mass_kg": m, "friction": f, "clearance_offset_m": c})
-        for r in range(replays):
-            key = np.random.default_rng(np.random.SeedSequence([seed, ci, r]))
-            label = {"cell": ci, "replay": r, "seed": int(key.integers(0, 2**31 - 1))}
-            jobs.append(make_job(label, sim, draft, key, (lay, sa), da))
-        if progress is not None:
-            progress({"stage": "build", "cell": ci + 1, "cells": len(grid)})
-    return cells, jobs, draft
+    return [
+        {"cell": ci, "replay": r, "mass_kg": m, "friction": f, "clearance_offset_m": c}
+        for ci, (c, m, f) in enumerate(grid)
+        for r in range(replays)
+    ]
+
+
+def sweep_batch(
+    spec: dict[str, Any],
+    trials: Sequence[dict[str, Any]],
+    settings: dict[str, Any],
+    draft: Any = None,
+    *,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict[str, Any]:
+    """The per-batch work of a sweep, the one callable an executor runs (here or on a Ray
+    worker): execute the nominal draft for each trial descriptor (sweep_trials) → {"rows":
+    [{cell, replay, seed, phys/... metrics}] in descriptor order, "batch": run_jobs info}.
+
+    spec: the nominal spec as JSON; settings: {"method", "window", "batch": BatchSettings
+    fields}; draft: the nominal draft cut to the window (made here from spec when None).
+    Replay r of cell c is randomised from SeedSequence([spec seed, c, r]), so a trial's row
+    does not depend on which batch it is in."""
+    from core.evaluate.batched import run_jobs, score
+    from core.evaluate.prep import draft_for, make_job, model_arrays
+    from core.execute.layout import make_draft_arrays
+    from core.model import build
+    from core.runner import Infeasible, _json_safe
+
+    nominal = parse_spec(spec)
+    seed = int(nominal.execution.seed)
+    window = settings.get("window")
+    sim0 = build(nominal)
+    if draft is None:
+        draft = draft_for(sim0, tuple(window) if window else None)
+    if not draft.feasible:
+        raise Infeasible(draft.reason)
+    lay0, _ = model_arrays(sim0)
+    da = make_draft_arrays(sim0, lay0, draft)
+    built: dict[int, tuple] = {}
+    n_cells = len({int(t["cell"]) for t in trials})
+    jobs = []
+    for t in trials:
+        ci, r = int(t["cell"]), int(t["replay"])
+        if ci not in built:
+            m, f, c = t["mass_kg"], t["friction"], t["clearance_offset_m"]
+            sim = build(cell_spec(nominal, m, f, c))
+            lay, sa = model_arrays(sim)
+            if lay.key() != lay0.key():
+                raise SpecError(
+                    [
+                        f"sweep: cell mass={m} friction={f} clearance={c} changes the "
+                        "model's contact structure"
+                    ]
+                )
+            built[ci] = (sim, lay, sa)
+            if progress is not None:
+                progress({"stage": "build", "cell": len(built), "cells": n_cells})
+        sim, lay, sa = built[ci]
+        key = np.random.default_rng(np.random.SeedSequence([seed, ci, r]))
+        label = {"cell": ci, "replay": r, "seed": int(key.integers(0, 2**31 - 1))}
+        jobs.append(make_job(label, sim, draft, key, (lay, sa), da))
+    batch = BatchSettings(**(settings.get("batch") or {}))
+    outs, info = run_jobs(jobs, settings["method"], nominal.execution, batch, progress, should_stop)
+    rows = [{**j.label, **score(j, o)[0]} for j, o in zip(jobs, outs, strict=True)]
+    return _json_safe({"rows": rows, "batch": info})
 
 
 def run_sweep(
@@ -104,12 +143,15 @@ def run_sweep(
     progress: Callable[[dict], None] | None = None,
     draft_fn: Callable[[Any], Any] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    executor: Any = None,
+    keep_rows: bool = False,
 ) -> dict[str, Any]:
     """Feasibility rate per grid cell (success under the §3.2 criteria over `replays` replays).
 
     Returns a JSON-safe dict {"envelope": {...}, "files": [...]}; envelope["feasibility_rate"]
-    is indexed [clearance][mass][friction]."""
-    from core.evaluate.batched import run_jobs, score
+    is indexed [clearance][mass][friction]. executor: "local" | "ray" | an executor object
+    (None: $EXECHOI_EXECUTOR, default local; core.evaluate.executors); keep_rows adds "rows",
+    the per-replay metric rows in grid order."""
     from core.evaluate.eval import check_methods
 
     method = check_methods([method])[0]
@@ -122,12 +164,49 @@ def run_sweep(
     }
     t0 = time.perf_counter()
     seed = int(spec.execution.seed)
-    cells, jobs, draft = _jobs(spec, axes, replays, seed, window, draft_fn, progress)
+    from core.evaluate.executors import get_executor
+    from core.evaluate.prep import draft_for
+    from core.model import build
+    from core.runner import Infeasible
+
+    ex = get_executor(executor)
+    draft = draft_for(build(spec), window, draft_fn)
+    if not draft.feasible:
+        raise Infeasible(draft.reason)
+    trials = sweep_trials(axes, replays)
+    settings = {
+        "method": method,
+        "window": list(window) if window else None,
+        "batch": dataclasses.asdict(batch or BatchSettings()),
+    }
     t_prep = time.perf_counter() - t0
-    outs, info = run_jobs(jobs, method, spec.execution, batch, progress, should_stop)
-    results = [score(j, o)[0] for j, o in zip(jobs, outs, strict=True)]
+    parts = ex.run_batches(
+        sweep_batch,
+        spec.model_dump(mode="json"),
+        trials,
+        settings,
+        draft,
+        progress=progress,
+        should_stop=should_stop,
+    )
+    rows = [row for p in parts for row in p["rows"]]
+    if [(r["cell"], r["replay"]) for r in rows] != [(t["cell"], t["replay"]) for t in trials]:
+        raise RuntimeError(f"sweep: the {ex.name} executor returned an incomplete grid")
+    info = {**parts[0]["batch"], "executor": ex.name, "tasks": len(parts)}
+    info["chunks"] = sum(int(p["batch"].get("chunks", 0)) for p in parts)
+    if ex.name != "local":  # where each batch ran (RayExecutor adds "worker" to each result)
+        info["workers"] = [p.get("worker") for p in parts]
+    cells = [
+        {
+            "mass_kg": t["mass_kg"],
+            "friction": t["friction"],
+            "clearance_offset_m": t["clearance_offset_m"],
+        }
+        for t in trials
+        if t["replay"] == 0
+    ]
     for ci, cell in enumerate(cells):
-        mine = [r for j, r in zip(jobs, results, strict=True) if j.label["cell"] == ci]
+        mine = [r for r in rows if r["cell"] == ci]
         cell["replays"] = len(mine)
         cell["successes"] = int(sum(bool(r["phys/success"]) for r in mine))
         cell["feasibility_rate"] = cell["successes"] / max(len(mine), 1)
@@ -140,12 +219,15 @@ def run_sweep(
         "axis_order": ["clearance_offset_m", "mass_kg", "friction"],
         "feasibility_rate": rate.tolist(),
         "cells": cells,
-        "complete": len(cells) == int(np.prod(shape)),
+        "complete": len(cells) == int(np.prod(shape))
+        and all(c["replays"] == replays for c in cells),
         "settings": _settings(
             spec, method, replays, seed, window, draft, info, t_prep, time.perf_counter() - t0
         ),
     }
-    doc = {"envelope": envelope}
+    doc: dict[str, Any] = {"envelope": envelope}
+    if keep_rows:
+        doc["rows"] = rows
     if out_dir is not None:
         doc["files"] = write_sweep(Path(out_dir), envelope, rate)
     from core.runner import _json_safe
