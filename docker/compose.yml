@@ -23,6 +23,9 @@ services:
     ports: ["8000:8000"]
     depends_on:
       prestart: {condition: service_completed_successfully}
+  # One worker process per GPU, each pinned to its card by device_ids (`count: 1` would give
+  # every scaled replica the same first GPU). For a second GPU copy this service as worker-1
+  # with device_ids: ["1"]. XLA memory policy: worker.Dockerfile (no preallocation, 90 %).
   worker:
     build: {context: .., dockerfile: docker/worker.Dockerfile}
     environment: *env
@@ -31,4 +34,4 @@ services:
     deploy:
       resources:
         reservations:
-          devices: [{driver: nvidia, count: 1, capabilities: [gpu]}]
+          devices: [{driver: nvidia, device_ids: ["0"], capabilities: [gpu]}]

@@ -49,3 +49,19 @@ def test_one_worker_per_gpu_and_the_xla_memory_policy(tmp_path):
     assert [worker_env(i, ["0", "1"])["CUDA_VISIBLE_DEVICES"] for i in range(3)] == ["0", "1", "0"]
     assert worker_env(1, ["3", "5"])["CUDA_VISIBLE_DEVICES"] == "5"
     assert worker_env(0, []) == XLA_GPU_DEFAULTS  # CPU host: no pinning
+
+
+def test_docker_worker_is_pinned_to_one_gpu_with_the_same_memory_policy():
+    from pathlib import Path
+
+    import yaml
+
+    docker = Path(__file__).resolve().parents[2] / "docker"
+    worker = yaml.safe_load((docker / "compose.yml").read_text())["services"]["worker"]
+    (dev,) = worker["deploy"]["resources"]["reservations"]["devices"]
+    assert dev["device_ids"] == ["0"] and "count" not in dev
+    env_line = next(
+        ln for ln in (docker / "worker.Dockerfile").read_text().splitlines() if "XLA_" in ln
+    )
+    assert "XLA_PYTHON_CLIENT_PREALLOCATE=false" in env_line
+    assert "XLA_PYTHON_CLIENT_MEM_FRACTION=0.9" in env_line
