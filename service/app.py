@@ -22,6 +22,7 @@ from service.settings import Settings
 
 log = logging.getLogger("exechoi.service")
 BODY_METHODS = {"POST", "PUT", "PATCH"}
+STATUS_READ_THREADS = 4
 
 
 class BodyLimit:
@@ -79,7 +80,10 @@ def _startup(settings: Settings) -> ServiceState:
             for owner, key in keys:
                 install_key(s, owner, key)
     reader = db.read_session_factory(engine)
-    return ServiceState(settings=settings, engine=engine, factory=factory, reader=reader)
+    single = db.single_read_engine(engine)
+    return ServiceState(
+        settings=settings, engine=engine, factory=factory, reader=reader, single=single
+    )
 
 
 async def _reaper(state: ServiceState) -> None:
@@ -128,6 +132,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         state = await anyio.to_thread.run_sync(_startup, settings)
+        # status reads hold a pooled connection each: a few threads serve hundreds per second
+        # (2 cores); more would only contend for the GIL and overflow the pool
+        state.read_limiter = anyio.CapacityLimiter(STATUS_READ_THREADS)
         if settings.workers > 0:
             from service.worker import LocalWorkers
 
@@ -155,6 +162,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Ergonomics what-if planning jobs: submit a variant spec, follow progress, "
         "read executability and ergonomics results, compare variants.",
         lifespan=lifespan,
+        # FastAPI's native OpenTelemetry wrapper ran on every request although nothing is
+        # configured (it takes the logs API's deferred provider for a configured one): it
+        # now runs only when a tracer or meter provider is actually set up
+        telemetry={"logs": False},
     )
     install_handlers(app)
     app.state.retry_after_s = settings.retry_after_s

@@ -26,6 +26,19 @@ def _split(key: str) -> tuple[str, str] | None:
     return parts[1], key
 
 
+def lookup_id(key: str) -> str:
+    """The key id a presented key is looked up by ('exh_<id>_<secret>' -> id, else hash-derived)."""
+    parsed = _split(key)
+    return parsed[0] if parsed else "h" + hash_secret(key)[:15]
+
+
+def keys_match(stored: str | None, key: str) -> bool:
+    """The presented key hashes to the stored hash; compared in constant time, and compared
+    even when no row exists (stored None) so timing does not reveal which key ids exist."""
+    ok = hmac.compare_digest(stored if stored is not None else "0" * 64, hash_secret(key))
+    return ok and stored is not None
+
+
 def get_or_create_owner(s: Session, name: str) -> Owner:
     owner = s.scalar(select(Owner).where(Owner.name == name))
     if owner is None:
@@ -49,8 +62,7 @@ def install_key(s: Session, owner_name: str, key: str) -> None:
     """Store a given key (bootstrap from settings, demo key) if it is not stored yet.
 
     Keys not in the 'exh_<id>_<secret>' form get a key id derived from their hash."""
-    parsed = _split(key)
-    key_id = parsed[0] if parsed else "h" + hash_secret(key)[:15]
+    key_id = lookup_id(key)
     if s.scalar(select(ApiKey).where(ApiKey.key_id == key_id)) is not None:
         return
     owner = get_or_create_owner(s, owner_name)
@@ -78,12 +90,9 @@ def revoke_key(s: Session, key_or_id: str) -> int:
 
 def authenticate(s: Session, key: str) -> Owner | None:
     """The owner of a valid, unrevoked key, else None (hash compared in constant time)."""
-    parsed = _split(key)
-    key_id = parsed[0] if parsed else "h" + hash_secret(key)[:15]
-    row = s.scalar(select(ApiKey).where(ApiKey.key_id == key_id, ApiKey.revoked_at.is_(None)))
-    # Compare even when no row exists so timing does not reveal which key ids exist.
-    stored = row.key_hash if row is not None else "0" * 64
-    ok = hmac.compare_digest(stored, hash_secret(key))
-    if row is None or not ok:
+    row = s.scalar(
+        select(ApiKey).where(ApiKey.key_id == lookup_id(key), ApiKey.revoked_at.is_(None))
+    )
+    if not keys_match(row.key_hash if row is not None else None, key):
         return None
-    return s.get(Owner, row.owner_id)
+    return s.get(Owner, row.owner_id)  # type: ignore[union-attr]

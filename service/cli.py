@@ -25,6 +25,9 @@ def serve(
     data_dir: Path = typer.Option(None, "--data-dir", help="SQLite file and demo key live here"),
     db: str = DB_OPT,
     demo: bool = typer.Option(True, "--demo/--no-demo", help="submit the examples once"),
+    access_log: bool = typer.Option(
+        False, "--access-log/--no-access-log", help="log every request (costs CPU per request)"
+    ),
 ) -> None:
     """Start the HTTP service with local workers (SQLite under the data dir by default)."""
     import uvicorn
@@ -48,7 +51,7 @@ def serve(
         typer.echo(f"  curl -H 'Authorization: Bearer {key}' {base}/v1/jobs")
     typer.echo(f"ExecHOI Planner at {base}/  API docs {base}/docs  OpenAPI {base}/openapi.json")
     typer.echo(f"database {settings.db_url()}  workers {settings.workers}")
-    uvicorn.run(create_app(settings), host=host, port=port, log_level="info")
+    uvicorn.run(create_app(settings), host=host, port=port, log_level="info", access_log=access_log)
 
 
 def worker(

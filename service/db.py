@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 MIGRATIONS_DIR = Path(__file__).resolve().parents[1] / "migrations"
 READ_ONLY = "exechoi_read_only"  # execution option: this connection's transactions only read
+NO_BEGIN = "exechoi_no_begin"  # execution option (SQLite): emit no BEGIN; each statement alone
 
 
 def is_sqlite(url: str) -> bool:
@@ -52,8 +53,10 @@ def make_engine(url: str, busy_timeout_s: float = 30.0) -> Engine:
 
     @event.listens_for(engine, "begin")
     def _on_begin(conn) -> None:  # type: ignore[no-untyped-def]
-        read_only = conn.get_execution_options().get(READ_ONLY, False)
-        conn.exec_driver_sql("BEGIN" if read_only else "BEGIN IMMEDIATE")
+        opts = conn.get_execution_options()
+        if opts.get(NO_BEGIN, False):
+            return  # isolation_level None: the one statement runs in its own implicit snapshot
+        conn.exec_driver_sql("BEGIN" if opts.get(READ_ONLY, False) else "BEGIN IMMEDIATE")
 
     return engine
 
@@ -68,6 +71,15 @@ def read_session_factory(engine: Engine) -> sessionmaker[Session]:
     nor wait for a writer (a claim, a heartbeat, another process holding the lock).
     PostgreSQL: the same as session_factory."""
     return sessionmaker(engine.execution_options(**{READ_ONLY: True}), expire_on_commit=False)
+
+
+def single_read_engine(engine: Engine) -> Engine:
+    """The engine (same pool) for reads of one statement, outside any transaction: a single
+    SELECT sees one consistent snapshot on its own. SQLite: no BEGIN is emitted (WAL: never
+    waits for the write lock). PostgreSQL: autocommit, so no BEGIN/ROLLBACK round trips."""
+    if engine.dialect.name == "sqlite":
+        return engine.execution_options(**{READ_ONLY: True, NO_BEGIN: True})
+    return engine.execution_options(isolation_level="AUTOCOMMIT")
 
 
 @contextmanager

@@ -28,6 +28,8 @@ class ServiceState:
     factory: sessionmaker[Session]
     local: Any = None  # service.worker.LocalWorkers when serve runs local workers
     reader: sessionmaker[Session] | None = None  # read-only sessions (db.read_session_factory)
+    single: Engine | None = None  # one-statement reads outside a transaction (status reads)
+    read_limiter: Any = None  # anyio.CapacityLimiter bounding concurrent status reads
 
     def read(self) -> Session:
         """A session for read-only work (never takes SQLite's write lock)."""
@@ -50,7 +52,8 @@ class ServiceState:
         return list(self.local.procs) if self.local is not None else []
 
 
-def get_state(request: Request) -> ServiceState:
+async def get_state(request: Request) -> ServiceState:
+    # async: a plain def dependency would cost every request a thread-pool round trip
     return request.app.state.svc
 
 
@@ -62,27 +65,37 @@ api_key_scheme = APIKeyHeader(name="X-API-Key", auto_error=False, description="A
 UNAUTHORIZED = {"WWW-Authenticate": 'Bearer realm="exechoi", charset="UTF-8"'}
 
 
-async def current_owner(
-    state: StateDep,
+def invalid_key() -> ApiError:
+    return ApiError(
+        401,
+        "invalid API key",
+        headers={"WWW-Authenticate": 'Bearer realm="exechoi", error="invalid_token"'},
+    )
+
+
+async def presented_key(
     bearer: Annotated[HTTPAuthorizationCredentials | None, Security(bearer_scheme)],
     x_api_key: Annotated[str | None, Security(api_key_scheme)],
-) -> Owner:
+) -> str:
+    """The API key the request presents (not yet checked), else 401."""
     key = bearer.credentials if bearer is not None else x_api_key
     if not key:
         raise ApiError(
             401, "missing API key (Authorization: Bearer <key> or X-API-Key)", headers=UNAUTHORIZED
         )
+    return key
 
+
+KeyDep = Annotated[str, Depends(presented_key)]
+
+
+async def current_owner(state: StateDep, key: KeyDep) -> Owner:
     def _lookup() -> Owner | None:
         return state.read_retry(lambda s: authenticate(s, key))
 
     owner = await anyio.to_thread.run_sync(_lookup)
     if owner is None:
-        raise ApiError(
-            401,
-            "invalid API key",
-            headers={"WWW-Authenticate": 'Bearer realm="exechoi", error="invalid_token"'},
-        )
+        raise invalid_key()
     return owner
 
 

@@ -2,8 +2,31 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from service.models import Job
 from service.schemas import JobPublic
+
+# The columns job_public reads: a status read selects these and never the spec or options.
+PUBLIC_COLUMNS = (
+    Job.id,
+    Job.kind,
+    Job.method,
+    Job.status,
+    Job.spec_name,
+    Job.spec_hash,
+    Job.cost,
+    Job.progress,
+    Job.progress_fraction,
+    Job.attempts,
+    Job.max_attempts,
+    Job.cancel_requested,
+    Job.error,
+    Job.failure_class,
+    Job.created_at,
+    Job.started_at,
+    Job.finished_at,
+)
 
 
 def job_links(job_id: str) -> dict[str, str]:
@@ -19,7 +42,8 @@ def job_links(job_id: str) -> dict[str, str]:
     }
 
 
-def job_public(job: Job) -> JobPublic:
+def job_public(job: Job | Any) -> JobPublic:
+    """From a Job, or a row of PUBLIC_COLUMNS."""
     return JobPublic(
         id=job.id,
         kind=job.kind,  # type: ignore[arg-type]

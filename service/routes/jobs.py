@@ -12,12 +12,13 @@ from fastapi.responses import StreamingResponse
 from sqlalchemy import func, select
 from sqlalchemy.exc import DBAPIError
 
-from service.deps import OwnerDep, StateDep
+from service.deps import KeyDep, OwnerDep, StateDep
 from service.errors import problem_responses
 from service.jobs import get_owned, parse_submission, submit
 from service.models import TERMINAL, Job, JobEvent
 from service.queue import request_cancel
 from service.schemas import JobCreate, JobList, JobPublic, StatusName
+from service.status import status_json
 from service.views import job_public
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
@@ -102,8 +103,13 @@ def list_jobs(
     response_model=JobPublic,
     responses={200: {"description": "The job"}, **problem_responses(401, 404, 422)},
 )
-def get_job(job_id: uuid.UUID, state: StateDep, owner: OwnerDep) -> JobPublic:
-    return state.read_retry(lambda s: job_public(get_owned(s, owner, job_id)))
+async def get_job(job_id: uuid.UUID, state: StateDep, key: KeyDep) -> Response:
+    # The hot polling route: key check and job columns in one statement, one thread hop,
+    # no spec loaded, the JSON built once (service.status); the same body as JobPublic.
+    body = await anyio.to_thread.run_sync(
+        status_json, state.single or state.engine, key, job_id, limiter=state.read_limiter
+    )
+    return Response(body, media_type="application/json")
 
 
 @router.post(
