@@ -7,9 +7,12 @@ per-owner queue cap must get 429 and every job that got a 202 must still be stor
 
     .venv/bin/python bench/bench_load.py --rate 200 --duration 30 --workers 1
 
-Prints one JSON object: p50/p95/p99/max latency [ms] (from send, and from the scheduled send
-time, which also counts client lag), error count and rate, achieved rate, the API process's CPU
-time per request (independent of what else loads the machine), cap results.
+The status reads go over a minimal keep-alive HTTP/1.1 client (`RawHTTP`, uvloop): httpx spent
+~3 ms of CPU per request, more than the server, on the same 2 cores (`--client httpx` still
+measures with it). Prints one JSON object: p50/p95/p99/max latency [ms] (from send, and from the
+scheduled send time, which also counts client lag), error count and rate, achieved rate, the API
+process's and the client's CPU time per request (independent of what else loads the machine),
+the load average before and after, cap results.
 """
 
 from __future__ import annotations
@@ -91,6 +94,45 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+class RawHTTP:
+    """One keep-alive HTTP/1.1 connection that speaks just enough for GET with a
+    Content-Length answer. Any other answer, a closed or reset connection or a timeout raises
+    (the caller counts an error; the next request opens a new connection)."""
+
+    def __init__(self, base: str, headers: dict[str, str]):
+        url = httpx.URL(base)
+        self.host, self.port = url.host, url.port or 80
+        lines = [f"Host: {self.host}:{self.port}", *(f"{k}: {v}" for k, v in headers.items())]
+        self.head = ("\r\n".join(lines) + "\r\n\r\n").encode()
+        self.reader: asyncio.StreamReader | None = None
+        self.writer: asyncio.StreamWriter | None = None
+
+    async def get(self, path: str) -> tuple[int, bytes]:
+        try:
+            if self.writer is None:
+                self.reader, self.writer = await asyncio.open_connection(self.host, self.port)
+            assert self.reader is not None
+            self.writer.write(b"GET " + path.encode() + b" HTTP/1.1\r\n" + self.head)
+            head = (await self.reader.readuntil(b"\r\n\r\n")).lower()
+            status = int(head[9:12])
+            at = head.find(b"\r\ncontent-length:")
+            if at < 0:
+                raise ValueError("no content-length")
+            n = int(head[at + 17 : head.index(b"\r\n", at + 2)])
+            body = await self.reader.readexactly(n)
+            if b"\r\nconnection: close" in head:
+                await self.close()
+            return status, body
+        except BaseException:
+            await self.close()
+            raise
+
+    async def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = self.reader = None
+
+
 def _pct(xs: list[float], q: float) -> float | None:
     if not xs:
         return None
@@ -105,10 +147,13 @@ async def status_load(
     rate_hz: float,
     duration_s: float,
     max_in_flight: int = 16,
+    client_kind: str = "raw",
 ) -> dict[str, Any]:
     """Open loop: request i is due at t0 + i / rate, sent by one of `max_in_flight` client
     connections (more only thrash a 2-core box). A request that cannot be sent on time waits
-    for a connection: `p99_from_schedule_ms` counts that lag, `p99_ms` only the exchange."""
+    for a connection: `p99_from_schedule_ms` counts that lag, `p99_ms` only the exchange.
+    A read counts as an error unless it is a 200 whose JSON is the job asked for.
+    client_kind: 'raw' (one RawHTTP per sender) or 'httpx' (one pooled AsyncClient)."""
     duration_s = min(duration_s, MAX_DURATION_S)
     n = int(rate_hz * duration_s)
     lat_ms: list[float] = []
@@ -122,22 +167,39 @@ async def status_load(
     async with httpx.AsyncClient(base_url=base, headers=headers, limits=limits,
                                  timeout=timeout) as client:  # fmt: skip
 
+        async def exchange(raw: RawHTTP | None, job_id: str) -> tuple[bool, str]:
+            try:
+                if raw is None:
+                    r = await client.get(f"/v1/jobs/{job_id}")
+                    status, body = r.status_code, r.content
+                else:
+                    async with asyncio.timeout(10.0):
+                        status, body = await raw.get(f"/v1/jobs/{job_id}")
+            except (httpx.HTTPError, OSError, TimeoutError, ValueError,
+                    asyncio.IncompleteReadError, asyncio.LimitOverrunError) as exc:  # fmt: skip
+                return False, type(exc).__name__
+            if status != 200:
+                return False, str(status)
+            try:
+                return json.loads(body)["id"] == job_id, "wrong body"
+            except (ValueError, KeyError, TypeError):
+                return False, "bad body"
+
         async def sender() -> None:
             nonlocal unsent
+            raw = RawHTTP(base, headers) if client_kind == "raw" else None
             while True:
                 i, due = await queue.get()
                 if i < 0:
+                    if raw is not None:
+                        await raw.close()
                     return
                 if time.perf_counter() > hard_stop:  # the run is bounded: skip, count it
                     unsent += 1
                     continue
                 await asyncio.sleep(max(0.0, due - time.perf_counter()))
                 t = time.perf_counter()
-                try:
-                    r = await client.get(f"/v1/jobs/{job_ids[i % len(job_ids)]}")
-                    ok, code = r.status_code == 200, str(r.status_code)
-                except httpx.HTTPError as exc:
-                    ok, code = False, type(exc).__name__
+                ok, code = await exchange(raw, job_ids[i % len(job_ids)])
                 end = time.perf_counter()
                 if ok:
                     lat_ms.append((end - t) * 1000)
@@ -145,6 +207,7 @@ async def status_load(
                 else:
                     errors[code] = errors.get(code, 0) + 1
 
+        cpu0 = time.process_time()
         t0 = time.perf_counter() + 0.2
         hard_stop = t0 + MAX_DURATION_S
         for i in range(n):
@@ -153,6 +216,7 @@ async def status_load(
             queue.put_nowait((-1, 0.0))
         await asyncio.gather(*(sender() for _ in range(max_in_flight)))
         wall = time.perf_counter() - t0
+        client_cpu_ms = (time.process_time() - cpu0) / max(n - unsent, 1) * 1e3
     n_err = sum(errors.values())
     return {
         "requests": n - unsent, "unsent_at_60s": unsent, "rate_target_hz": rate_hz,
@@ -161,6 +225,7 @@ async def status_load(
         "error_rate": round(n_err / max(n, 1), 5), "error_kinds": errors,
         "p50_ms": _pct(lat_ms, 0.50), "p95_ms": _pct(lat_ms, 0.95), "p99_ms": _pct(lat_ms, 0.99),
         "max_ms": _pct(lat_ms, 1.0), "p99_from_schedule_ms": _pct(sched_ms, 0.99),
+        "client": client_kind, "client_cpu_ms_per_request": round(client_cpu_ms, 2),
     }  # fmt: skip
 
 
@@ -198,7 +263,19 @@ def real_spec() -> dict[str, Any]:
     return data
 
 
-def run_bench(rate: float, duration: float, workers: int, db_url: str | None) -> dict[str, Any]:
+def _run_async(coro: Any) -> Any:
+    """asyncio.run on uvloop when it is installed (the client's own CPU per request halves)."""
+    try:
+        import uvloop
+    except ImportError:
+        return asyncio.run(coro)
+    with asyncio.Runner(loop_factory=uvloop.new_event_loop) as runner:
+        return runner.run(coro)
+
+
+def run_bench(
+    rate: float, duration: float, workers: int, db_url: str | None, client_kind: str = "raw"
+) -> dict[str, Any]:
     spec = real_spec()
     cap = 5
     with tempfile.TemporaryDirectory(prefix="bench-load-") as d:
@@ -212,8 +289,11 @@ def run_bench(rate: float, duration: float, workers: int, db_url: str | None) ->
                     .json()["status"] == "running" for j in jobs
                 ):  # fmt: skip
                     time.sleep(1)
-            cpu0 = cpu_s(pid)
-            load = asyncio.run(status_load(base, KEY_A, jobs, rate, duration))
+            cpu0, load0 = cpu_s(pid), os.getloadavg()
+            reads = status_load(base, KEY_A, jobs, rate, duration, client_kind=client_kind)
+            load = _run_async(reads)
+            load["loadavg_1_5_15_before"] = [round(x, 2) for x in load0]
+            load["loadavg_1_5_15_after"] = [round(x, 2) for x in os.getloadavg()]
             # what one status read costs the API process, whatever else loads the machine
             cpu_ms = (cpu_s(pid) - cpu0) / max(load["requests"], 1) * 1e3
             load["server_cpu_ms_per_request"] = round(cpu_ms, 2)
@@ -232,8 +312,10 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=30.0, help="seconds (at most 60)")
     ap.add_argument("--workers", type=int, default=1, help="local workers running real jobs")
     ap.add_argument("--db", default=None, help="database URL (default SQLite in a temp dir)")
+    ap.add_argument("--client", choices=["raw", "httpx"], default="raw", help="status client")
     a = ap.parse_args()
-    print(json.dumps(run_bench(a.rate, min(a.duration, MAX_DURATION_S), a.workers, a.db), indent=2))
+    res = run_bench(a.rate, min(a.duration, MAX_DURATION_S), a.workers, a.db, a.client)
+    print(json.dumps(res, indent=2))
 
 
 if __name__ == "__main__":
