@@ -145,3 +145,46 @@ def run(
     out.settings["wall_s"] = round(time.perf_counter() - t0, 3)
     out.settings["packages"] = package_versions()
     return out
+
+
+def evaluate(
+    spec: VariantSpec,
+    method: str | list[str] = "exechoi",
+    *,
+    trials: int = 1,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    **kw: Any,
+) -> Result:
+    """Service kind `eval`: every method (a comma list allowed) on `trials` sampled trials;
+    forwards to core.evaluate.runner_api.evaluate (to_json() has "table")."""
+    _configure_jax()
+    from core.evaluate.runner_api import evaluate as _evaluate
+
+    methods = method.split(",") if isinstance(method, str) else list(method)
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        raise ValueError(f"method: must be one of {', '.join(METHODS)} (got {bad[0]!r})")
+    return _evaluate(spec, methods, trials=trials, progress=progress, should_stop=should_stop, **kw)
+
+
+def sweep(
+    spec: VariantSpec,
+    method: str = "exechoi",
+    *,
+    grid: dict[str, list[float]],
+    trials: int = 1,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+    **kw: Any,
+) -> Result:
+    """Service kind `sweep`: re-execute the fixed draft over the grid, `trials` replays per
+    cell; forwards to core.evaluate.runner_api.sweep (to_json() has "envelope")."""
+    if method not in METHODS:
+        raise ValueError(f"method: must be one of {', '.join(METHODS)} (got {method!r})")
+    _configure_jax()
+    from core.evaluate.runner_api import sweep as _sweep
+
+    return _sweep(
+        spec, method, grid=grid, trials=trials, progress=progress, should_stop=should_stop, **kw
+    )

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -24,20 +26,45 @@ METHODS = ("draft-only", "pd-only", "exechoi", "no-pcrnn", "no-bsnn", "no-lagbio
 
 @dataclass(frozen=True)
 class Compiled:
-    """Jitted functions of one (model shape, H, S, method); reused across jobs of that shape."""
+    """Jitted functions of one (model shape, H, S, method kind); reused across jobs of that shape.
+
+    `net` (optional last argument of forward/loss_grad) switches on Module B's networks: the
+    {"frozen", "on", "scene", "load"} inputs of core.execute.netloop, with params["ctrl"] the
+    nets' trainable partition. Without it (params["ctrl"] None) τ_ff + PD runs alone. The jit
+    cache keys on the argument structure, so each path traces once; every net method (exechoi
+    and the four ablations) shares the net graph (the switches are traced)."""
 
     x0: Callable  # (sa, qpos, qvel) -> d0
     init_ff: Callable  # (sa, da) -> (units (H, nu), hinge N·m, root N/N·m)
-    forward: Callable  # (sa, params, da, d0) -> frames 0..H
-    loss_grad: Callable  # (sa, params, da, d0, w) -> ((J, per_term, frames), grads)
+    forward: Callable  # (sa, params, da, d0, net=None) -> frames 0..H
+    loss_grad: Callable  # (sa, params, da, d0, w, net=None) -> ((J, per_term, frames), grads)
     replay: Callable  # (sa, da) -> frames 0..H of the kinematic replay
 
 
 def compile_fns(
     lay: Layout, horizon: int, substeps: int, dt_s: float, controller: Controller | None = None
 ) -> Compiled:
-    """Build (lazily jitted) functions; XLA compiles each on its first call."""
+    """Build (lazily jitted) functions; XLA compiles each on its first call.
+
+    controller: a custom hook for the net-less path (state None); the nets use their own."""
+    from core.execute import netloop
+
     del horizon  # shapes come from the arguments; kept in the cache key by the caller
+    net_ctrl = netloop.make_controller(lay)
+
+    def net_rollout(sa, params, da, d0, net):
+        ctrl = eqx.combine(params["ctrl"], net["frozen"])
+        qd_hat, qdd_hat = netloop.draft_hinge_motion(lay, da, dt_s)[1:]
+        tau_bio = netloop.draft_tau_bio(ctrl, lay, da, dt_s, net["load"])
+        p = {"train": params["ctrl"], **net, "qd_hat": qd_hat, "qdd_hat": qdd_hat,
+             "tau_bio": tau_bio}  # fmt: skip
+        x0 = (d0, netloop.initial_state(ctrl))
+        traj = rollout(
+            lay, sa, {"tau_ff": params["tau_ff"], "ctrl": p}, da, x0,
+            substeps=substeps, controller=net_ctrl,
+        )  # fmt: skip
+        outs = traj.pop("ctrl_state").last
+        return ctrl, with_frame0(frame0(lay, sa, d0), traj), outs
 
     def frames_of(sa, params, da, d0):
         traj = rollout(lay, sa, params, da, (d0, None), substeps=substeps, controller=controller)
@@ -52,6 +79,37 @@ def compile_fns(
         (j, (per_term, fr)), g = jax.value_and_grad(loss, has_aux=True)(params, sa, da, d0, w)
         return (j, per_term, fr), g
 
+    def net_frames(sa, params, da, d0, net):
+        _, fr, outs = net_rollout(sa, params, da, d0, net)
+        return {**fr, "net": netloop.outputs_dict(outs)}
+
+    def net_loss(params, sa, da, d0, w, net):
+        ctrl, fr, outs = net_rollout(sa, params, da, d0, net)
+        terms = loss_terms(lay, fr, da, sa, dt_s)
+        j, per_term = netloop.net_objective(ctrl, outs, net["on"], terms, w, fr, lay, dt_s)
+        return j, (per_term, {**fr, "net": netloop.outputs_dict(outs)})
+
+    def net_loss_grad(sa, params, da, d0, w, net):
+        vg = jax.value_and_grad(net_loss, has_aux=True)
+        (j, (per_term, fr)), g = vg(params, sa, da, d0, w, net)
+        return (j, per_term, fr), g
+
+    # the net path takes the Controller's frozen partition (arrays + static callables such as
+    # MLP activations): filter_jit makes the non-array leaves static. The plain path keeps
+    # jax.jit and its names, so its persistent-cache entries stay valid.
+    plain = {"forward": jax.jit(frames_of), "loss_grad": jax.jit(loss_grad)}
+    nets = {"forward": eqx.filter_jit(net_frames), "loss_grad": eqx.filter_jit(net_loss_grad)}
+
+    def forward_any(sa, params, da, d0, net=None):
+        if net is None:
+            return plain["forward"](sa, params, da, d0)
+        return nets["forward"](sa, params, da, d0, net)
+
+    def loss_grad_any(sa, params, da, d0, w, net=None):
+        if net is None:
+            return plain["loss_grad"](sa, params, da, d0, w)
+        return nets["loss_grad"](sa, params, da, d0, w, net)
+
     def replay(sa, da):
         def one(q, v):
             d = mjx.forward(sa.m, mjx.make_data(sa.m).replace(qpos=q, qvel=v))
@@ -64,8 +122,8 @@ def compile_fns(
     return Compiled(
         x0=jax.jit(initial_data),
         init_ff=jax.jit(lambda sa, da: inverse_dynamics_ff(lay, sa, da, dt_s)),
-        forward=jax.jit(frames_of),
-        loss_grad=jax.jit(loss_grad),
+        forward=forward_any,
+        loss_grad=loss_grad_any,
         replay=jax.jit(replay),
     )
 
@@ -87,6 +145,17 @@ def finite_share(tree: Any) -> float:
     return float(sum(np.isfinite(x).sum() for x in leaves) / max(total, 1))
 
 
+def make_optimizer(lr: float, grad_clip: float, labels: Any = None) -> Any:
+    """clip → AdamW; with labels ({"tau_ff": "train", "ctrl": <per-leaf "train"|"frozen">}),
+    "frozen" leaves get a zero update (the ablations' "excluded from optimisation": no step,
+    no weight decay, so they stay bit-identical)."""
+    adamw = optax.adamw(lr)
+    if labels is None:
+        return optax.chain(optax.clip_by_global_norm(grad_clip), adamw)
+    inner = optax.multi_transform({"train": adamw, "frozen": optax.set_to_zero()}, labels)
+    return optax.chain(optax.clip_by_global_norm(grad_clip), inner)
+
+
 def optimise(
     fns: Compiled,
     sa: SimArrays,
@@ -98,38 +167,48 @@ def optimise(
     lr: float,
     grad_clip: float,
     weights: LossWeights | jax.Array,
+    net: dict[str, Any] | None = None,
+    labels: Any = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
 ) -> OptimResult:
     """Alg. 2: R iterations of BPTT through the whole horizon with clip → AdamW.
 
-    Non-finite gradients (or loss) skip the update and are counted; every iteration records
-    J, the per-term sums and the share of finite gradient entries. One more evaluation after
-    the last update gives the final rollout (same compiled graph, gradient discarded).
+    With `net` (core.execute.netloop.NetSetup.inputs) the nets run in the loop and
+    (τ̄_ff, θ, φ, ρ) are updated together; `labels` marks the leaves a method excludes.
+    `weights` are the fixed w_⋆ (7,); with the nets only the root residual's is used (BSNN's
+    w_k replaces the rest). Non-finite gradients (or loss) skip the update and are counted;
+    every iteration records J, the per-term sums and the share of finite gradient entries. One
+    more evaluation after the last update gives the final rollout (same compiled graph,
+    gradient discarded).
     """
-    opt = optax.chain(optax.clip_by_global_norm(grad_clip), optax.adamw(lr))
+    from core.execute.netloop import NET_TERMS
+
+    opt = make_optimizer(lr, grad_clip, labels)
     state = opt.init(params)
     update = jax.jit(opt.update)
-    # fixed weights (7,) now; BSNN's per-step schedule (H, 7) plugs in here
     w = weights.as_array() if isinstance(weights, LossWeights) else jnp.asarray(weights)
+    names = TERMS if net is None else NET_TERMS
     out = OptimResult(params=params, frames={})
     for r in range(iterations + 1):
         if should_stop is not None and should_stop():
             from core.runner import Cancelled
 
             raise Cancelled(f"stopped at iteration {r}")
-        (j, per_term, fr), g = fns.loss_grad(sa, params, da, d0, w)
+        t0 = time.perf_counter()
+        (j, per_term, fr), g = fns.loss_grad(sa, params, da, d0, w, net)
         share = finite_share(g)
         j_f = float(j)
         rec = {
             "iteration": r,
             "loss": j_f if math.isfinite(j_f) else None,
-            "terms": {k: float(v) for k, v in zip(TERMS, np.asarray(per_term), strict=True)},
+            "terms": {k: float(v) for k, v in zip(names, np.asarray(per_term), strict=True)},
             "finite_grad_share": share,
         }
         out.frames = fr
         out.params = params
         if r == iterations:
+            rec["wall_s"] = round(time.perf_counter() - t0, 3)
             out.history.append({**rec, "final": True})
             break
         if share < 1.0 or not math.isfinite(j_f):
@@ -138,6 +217,8 @@ def optimise(
         else:
             upd, state = update(g, state, params)
             params = optax.apply_updates(params, upd)
+        jax.block_until_ready(params)
+        rec["wall_s"] = round(time.perf_counter() - t0, 3)
         out.history.append(rec)
         if progress is not None:
             progress({"stage": "optimise", "iterations": iterations, **rec})
@@ -162,6 +243,7 @@ __all__ = [
     "OptimResult",
     "compile_fns",
     "finite_share",
+    "make_optimizer",
     "optimise",
     "replay_torques",
     "zero_params",

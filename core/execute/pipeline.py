@@ -33,9 +33,8 @@ def _ergonomics(spec, sim, arrays: dict, events: dict) -> dict[str, Any]:
 
 def _run_method(method, fns, sim, lay, sa, da, spec, progress, should_stop):
     """(frames, tau (H, nu), power (H,), history, extra settings) for one method."""
-    from core.execute.engine import optimise, replay_torques, zero_params
+    from core.execute.engine import replay_torques, zero_params
 
-    ex = spec.execution
     horizon = da.qpos.shape[0] - 1
     if method == "draft-only":
         frames = fns.replay(sa, da)
@@ -47,21 +46,43 @@ def _run_method(method, fns, sim, lay, sa, da, spec, progress, should_stop):
     if method == "pd-only":
         frames = fns.forward(sa, zero_params(lay, horizon), da, d0)
         return frames, None, None, [], {}
-    units, _, _ = fns.init_ff(sa, da)
-    params = {"tau_ff": units, "ctrl": None}
+    return _run_nets(method, fns, sim, lay, sa, da, d0, spec, progress, should_stop)
+
+
+def _run_nets(method, fns, sim, lay, sa, da, d0, spec, progress, should_stop):
+    """Alg. 2 for exechoi and the four ablations: (τ̄_ff, θ, φ, ρ) by BPTT, frozen ψ."""
+    from core.execute.engine import optimise
+    from core.execute.netloop import setup_nets, summarise_outputs
+
+    ex = spec.execution
+    units, hinge, _ = fns.init_ff(sa, da)
+    _notify(progress, {"stage": "distill", "iteration": 0, "iterations": ex.iterations})
+    t = time.perf_counter()
+    nets = setup_nets(sim, lay, sa, da, method, teacher_tau_nm=hinge)
+    nets.prior_info["wall_s"] = round(time.perf_counter() - t, 3)
+    params = {"tau_ff": units, "ctrl": nets.params}
+    labels = {"tau_ff": "train", "ctrl": nets.labels}
     _notify(progress, {"stage": "compile", "iteration": 0, "iterations": ex.iterations})
     res = optimise(
         fns, sa, da, d0, params,
         iterations=ex.iterations, lr=ex.lr, grad_clip=ex.grad_clip, weights=default_weights(),
-        progress=progress, should_stop=should_stop,
+        net=nets.inputs, labels=labels, progress=progress, should_stop=should_stop,
     )  # fmt: skip
+    frames = dict(res.frames)
+    outs = frames.pop("net")
     extra = {
         "skipped_updates": res.skipped_updates,
         "finite_grad_share": [h["finite_grad_share"] for h in res.history],
-        "loss_weights": default_weights().__dict__,
-        "controller": "tau_ff + PD (PCRNN/BSNN/LagBioPN/LiMN not plugged in: Δτ≡0, α_d≡1)",
+        "loss_weights": {
+            "fixed": default_weights().__dict__,
+            "schedule": "BSNN w_k = w_tot π_k on t..s" if nets.switches.bsnn else "constant",
+        },
+        "controller": "tau_ff + PCRNN Δτ + α_d·PD, BSNN weights, frozen LagBioPN, LiMN memory",
+        "modules": {n: getattr(nets.switches, n) for n in nets.switches.ORDER},
+        "nets": summarise_outputs(outs),
+        "prior": nets.prior_info,
     }
-    return res.frames, None, None, res.history, extra
+    return frames, None, None, res.history, extra
 
 
 def execute(

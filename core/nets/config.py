@@ -7,6 +7,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 # Objective terms of Table 1, in this order everywhere (BSNN outputs, constant weights).
 OMEGA: tuple[str, ...] = ("t", "c", "g", "p", "e", "s")
 
@@ -23,6 +25,12 @@ class Switches:
     bsnn: bool = True
     lagbiopn: bool = True
     limn: bool = True
+
+    ORDER = ("pcrnn", "bsnn", "lagbiopn", "limn")  # the entries of as_array / step(on=...)
+
+    def as_array(self) -> Any:
+        """(4,) bool array in ORDER, for controller.step(..., on=...) (traced switches)."""
+        return np.array([getattr(self, n) for n in self.ORDER], bool)
 
     @classmethod
     def for_method(cls, method: str) -> Switches:

@@ -192,12 +192,42 @@ def check_inputs(dims: NetDims, h: Array, inp: StepInputs, d_h: int) -> None:
         raise ValueError(f"step: h has shape {jnp.shape(h)}, expected ({d_h},)")
 
 
-def step(ctrl: Controller, h: Array, inp: StepInputs) -> StepOut:
+def _flags(ctrl: Controller, on: Array | None) -> tuple:
+    """(pcrnn, bsnn, lagbiopn, limn): Python bools from the static switches, or the entries of
+    a traced (4,) bool array `on` (one compiled graph then serves every method)."""
+    if on is None:
+        sw = ctrl.config.switches
+        return sw.pcrnn, sw.bsnn, sw.lagbiopn, sw.limn
+    if jnp.shape(on) != (4,):
+        raise ValueError(f"step: on has shape {jnp.shape(on)}, expected (4,) (Switches order)")
+    return tuple(on[i] for i in range(4))
+
+
+def _pick(flag, on_fn, off_fn):
+    """on_fn() if flag else off_fn(): a Python branch for a static flag, else jnp.where on every
+    leaf (the off value is then exact, and no cotangent reaches the on branch's parameters)."""
+    if isinstance(flag, bool):
+        return on_fn() if flag else off_fn()
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(flag, a, b), on_fn(), off_fn())
+
+
+def step(
+    ctrl: Controller,
+    h: Array,
+    inp: StepInputs,
+    on: Array | None = None,
+    tau_bio: Array | None = None,
+) -> StepOut:
     """One control step k (pure): z_k from the state, z̃_k = [z_k, h_k], then every net.
 
     Switched-off parts return their ablation values: Δτ = 0 and α_d = 1 (pcrnn), the constant
-    schedule (bsnn), τ_bio = 0 and λ_bio = 0 (lagbiopn), h_next = h = 0 (limn)."""
-    c, sw = ctrl.config, ctrl.config.switches
+    schedule (bsnn), τ_bio = 0 and λ_bio = 0 (lagbiopn), h_next = h = 0 (limn). The switches
+    are config.switches, or `on` (a traced (4,) bool array in Switches.ORDER) when given: every
+    net is then evaluated and the off ones replaced by their ablation values. `tau_bio`
+    (n_prior,): the frozen prior's torque evaluated by the caller (e.g. once per rollout on
+    the draft, outside the scan); the bio_* inputs are then not used."""
+    c = ctrl.config
+    f_pcrnn, f_bsnn, f_bio, f_limn = _flags(ctrl, on)
     check_inputs(ctrl.dims, h, inp, c.d_h)
     z = make_feature(
         inp.q,
@@ -211,53 +241,62 @@ def step(ctrl: Controller, h: Array, inp: StepInputs) -> StepOut:
         pos_scale_m=c.pos_scale_m,
         clip=c.feature_clip,
     )
-    h = h if sw.limn else jnp.zeros_like(h)
+    h = _pick(f_limn, lambda: h, lambda: jnp.zeros_like(h))
     zt = augment(z, h)
-    h_next = ctrl.limn(h, z) if sw.limn else h
-    delta_tau, alpha_d = ctrl.pcrnn(zt) if sw.pcrnn else ctrl.pcrnn.off(z.dtype)
-    if sw.bsnn:
-        pi, weights = ctrl.bsnn(zt)
-    else:
-        pi, weights = constant_schedule(c.const_weights, c.w_tot)
-    if sw.lagbiopn:
+    h_next = _pick(f_limn, lambda: ctrl.limn(h, z), lambda: h)
+    delta_tau, alpha_d = _pick(f_pcrnn, lambda: ctrl.pcrnn(zt), lambda: ctrl.pcrnn.off(z.dtype))
+    pi, weights = _pick(
+        f_bsnn, lambda: ctrl.bsnn(zt), lambda: constant_schedule(c.const_weights, c.w_tot)
+    )
+
+    def bio_on() -> BioTerms:
+        if tau_bio is not None:
+            return BioTerms(jnp.asarray(tau_bio, z.dtype), ctrl.prior.gate_lambda(zt))
         prior = _frozen_psi(ctrl.prior)  # ψ frozen during execution (Alg. 2)
-        tau_bio = prior.tau_bio(inp.bio_q, inp.bio_qdot, inp.bio_qddot, inp.bio_ctx)
-        bio = BioTerms(tau_bio, ctrl.prior.gate_lambda(zt))
-    else:
-        bio = BioTerms(jnp.zeros_like(inp.bio_q), jnp.zeros((), z.dtype))
+        tb = prior.tau_bio(inp.bio_q, inp.bio_qdot, inp.bio_qddot, inp.bio_ctx)
+        return BioTerms(tb, ctrl.prior.gate_lambda(zt))
+
+    bio = _pick(f_bio, bio_on, lambda: BioTerms(jnp.zeros_like(inp.bio_q), jnp.zeros((), z.dtype)))
     return StepOut(delta_tau, alpha_d, weights, pi, h_next, bio)
 
 
-def regularisers(ctrl: Controller, outs: StepOut, tau: Array, qdot: Array) -> dict[str, Array]:
+def regularisers(
+    ctrl: Controller, outs: StepOut, tau: Array, qdot: Array, on: Array | None = None
+) -> dict[str, Array]:
     """L_sch (Eq. 5), L_bio and L_λ (Eq. 9) over a horizon; exactly 0 for switched-off parts.
 
     Args:
       outs: StepOut stacked over k = 0..H−1 (the lax.scan output).
       tau: (H, n_prior) applied torque at the prior's coordinates [N·m]; qdot: (H, n_prior).
+      on: as in `step` (None = config.switches).
     Returns:
       {"sch": scalar, "bio": scalar, "lambda": scalar}.
     """
-    c, sw = ctrl.config, ctrl.config.switches
+    c = ctrl.config
+    _, f_bsnn, f_bio, _ = _flags(ctrl, on)
     zero = jnp.zeros((), tau.dtype)
-    sch = schedule_loss(outs.pi, c.lambda_ent, c.lambda_sm) if sw.bsnn else zero
-    if not sw.lagbiopn:
-        return {"sch": sch, "bio": zero, "lambda": zero}
-    bio = jax.vmap(
-        lambda t, tb, qd, lam: bio_step_loss(
-            t,
-            tb,
-            qd,
-            lam,
-            rho_p=c.rho_p,
-            beta=c.beta,
-            tau_scale_nm=c.tau_scale_nm,
-            power_scale_w=c.power_scale_w,
+    sch = _pick(f_bsnn, lambda: schedule_loss(outs.pi, c.lambda_ent, c.lambda_sm), lambda: zero)
+
+    def bio_on() -> tuple[Array, Array]:
+        bio = jax.vmap(
+            lambda t, tb, qd, lam: bio_step_loss(
+                t,
+                tb,
+                qd,
+                lam,
+                rho_p=c.rho_p,
+                beta=c.beta,
+                tau_scale_nm=c.tau_scale_nm,
+                power_scale_w=c.power_scale_w,
+            )
+        )(tau, outs.bio.tau_bio, qdot, outs.bio.lambda_bio)
+        gate = gate_step_loss(
+            outs.bio.lambda_bio, lambda_min=c.lambda_min, eta_lambda=c.eta_lambda, beta=c.beta
         )
-    )(tau, outs.bio.tau_bio, qdot, outs.bio.lambda_bio)
-    gate = gate_step_loss(
-        outs.bio.lambda_bio, lambda_min=c.lambda_min, eta_lambda=c.eta_lambda, beta=c.beta
-    )
-    return {"sch": sch, "bio": c.dt_s * jnp.sum(bio), "lambda": c.dt_s * jnp.sum(gate)}
+        return c.dt_s * jnp.sum(bio), c.dt_s * jnp.sum(gate)
+
+    bio, lam = _pick(f_bio, bio_on, lambda: (zero, zero))
+    return {"sch": sch, "bio": bio, "lambda": lam}
 
 
 def _mark(mask, tree, where):
