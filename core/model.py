@@ -29,7 +29,9 @@ BASE_TIMECONST_S = 0.02  # MuJoCo's default contact time constant, raised to 2 *
 PD_HOLD_RAD = 0.1  # kp = torque limit / PD_HOLD_RAD (full torque at 0.1 rad error); at 0.25
 # the ankles (kp ~ 9.6 N m/rad per kg) were weaker than the toppling stiffness m g h_com of a
 # 95th-percentile man (h_com ~ 1.03 m) and the PD pose hold fell
-PD_DAMPING_RATIO = 0.3  # kd >= 2 zeta sqrt(kp I_eff) (I_eff: larger of the two sides) ...
+PD_DAMPING_RATIO = 0.1  # kd >= 2 zeta sqrt(kp I_eff) (I_eff: larger of the two sides) ...
+# (0.3 made kd so large that the velocity-tracking term kd·(q̂̇ − q̇) kicked the planted feet 12 cm
+# forward at the start of the nominal reach; at 0.1 they move 3 cm and the hinges track better)
 PD_KP_H_OVER_KD = 1.0  # ... and kd >= kp * timestep / 1.0: with kd integrated implicitly, the
 # explicit spring is then stable even for light joints (first-order limit kp * h / kd < 2)
 
@@ -94,7 +96,10 @@ def _actuators(spec_mj: mujoco.MjSpec, torque_limit: np.ndarray, residual_limit:
     for name, lim in zip(HINGE_NAMES, torque_limit, strict=True):
         a = spec_mj.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         a.set_to_motor()
-        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        # ctrlrange records the strength, but MuJoCo must not clamp ctrl to it: the execution
+        # law clips the muscle torque u and commands u + kd·q̇ (the model integrates the joint
+        # damping −kd·q̇ implicitly; see core.execute.rollout._substeps)
+        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
         a.ctrlrange = (-float(lim), float(lim))
     for k, (name, lim) in enumerate(zip(RESIDUAL_NAMES, residual_limit, strict=True)):
         a = spec_mj.add_actuator(name=name, target="root", trntype=mujoco.mjtTrn.mjTRN_JOINT)

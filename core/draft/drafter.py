@@ -8,6 +8,7 @@ import time
 import mujoco
 import numpy as np
 
+from core.draft.balance import balance
 from core.draft.diagnostics import diagnostics
 from core.draft.facts import KP, body_facts, goal_pose, object_pose0, scene_boxes
 from core.draft.fk import fk_model
@@ -160,7 +161,7 @@ def _assemble(sim, t, tl, sp, goal, goal_quat) -> Draft:
     """Corrected qpos, qvel, contact schedule, gates, T_rel and events -> a feasible Draft
     (diagnostics hold the limb-correction residuals only)."""
     dt = float(t[1] - t[0])
-    qpos, track_err = _correct_all(sim, tl)
+    qpos, track_err, bal = balance(sim, tl, lambda shift: _correct_all(sim, tl, shift), dt)
     qvel = _qvel(sim.mj_model, qpos, dt)
     events = {k: int(np.ceil(v / dt - 1e-9)) for k, v in tl.events_s.items()}
     frames = np.arange(len(t))
@@ -171,7 +172,8 @@ def _assemble(sim, t, tl, sp, goal, goal_quat) -> Draft:
     rel_pos, rel_quat = relative_transforms(site_pos, site_mat, qpos[:, a : a + 3],
                                             qpos[:, a + 3 : a + 7])  # fmt: skip
     track = {"limb_track_err_max_m": float(track_err.max()),
-             "limb_track_err_frames_over_1mm": int(np.sum(track_err > 1e-3))}  # fmt: skip
+             "limb_track_err_frames_over_1mm": int(np.sum(track_err > 1e-3)),
+             "balance": bal}  # fmt: skip
     return Draft(
         t_s=t, qpos=qpos, qvel=qvel, contacts=contacts, gates=phase_gates(t, contacts),
         t_rel_pos=rel_pos, t_rel_quat=rel_quat, stage_names=sp.names, stage_bounds_s=sp.bounds_s,

@@ -19,6 +19,8 @@ from mujoco import mjx
 
 from core.execute.layout import N_HINGE, DraftArrays, Layout, SimArrays
 
+GRAVITY = 9.81
+GRIP_SAFETY = 1.6  # squeeze = 1.6 x what friction needs to hold the object's weight
 RIDGE_FORCE = 1e-6  # per N² (forces are cheap)
 RIDGE_MOMENT = 1e-3  # per (N·m)²: foot/palm moments are penalised so forces carry the load
 QACC_SMOOTH_FRAMES = 2.0  # Gaussian σ (frames) on the draft's qacc: its stage blends have
@@ -40,7 +42,9 @@ def _contact_free_id(m: Any, qpos: jax.Array, qvel: jax.Array, qacc: jax.Array) 
     d = mjx.make_data(m).replace(qpos=qpos, qvel=qvel)
     d = mjx.fwd_position(m, d)
     d = mjx.fwd_velocity(m, d)
-    qfrc = d.qfrc_bias + mjx.mul_m(m, d, qacc) - d.qfrc_passive
+    # no passive forces: the joint damping is the tracking law's own kd·(q̂̇ − q̇) term, which
+    # vanishes on the draft (core.execute.rollout._substeps)
+    qfrc = d.qfrc_bias + mjx.mul_m(m, d, qacc)
     return d, qfrc
 
 
@@ -67,6 +71,14 @@ def _frame(lay: Layout, sa: SimArrays, qpos, qvel, qacc, gates):
     tau_h = qfrc[hum]
     for n, j in enumerate(palm_idx):  # the object pushes back on the palms
         tau_h = tau_h + gates[j] * jac[j][0][hum] @ f_palm[3 * n : 3 * n + 3]
+    # a friction grip: the palms also squeeze toward each other (an internal force, no net
+    # wrench on the object) hard enough for the friction cone to carry the object's weight
+    pl, pr = pts[palm_idx[0]], pts[palm_idx[1]]
+    inward = (pr - pl) / jnp.maximum(jnp.linalg.norm(pr - pl), 1e-6)
+    mu = jnp.min(sa.friction[np.asarray(lay.grip_slots)])
+    f_sq = GRIP_SAFETY * sa.m.body_mass[lay.object_body_id] * GRAVITY / (2.0 * mu)
+    for j, sign in zip(palm_idx, (1.0, -1.0), strict=True):
+        tau_h = tau_h + gates[j] * jac[j][0][hum] @ (sign * f_sq * inward)
     # feet: floor wrenches w_i at the sole sites explain the root's 6 components
     foot_idx = [j for j, on in enumerate(lay.keypoint_on_object) if not on]
     g_cols = [

@@ -17,7 +17,10 @@ PALM_KEYPOINTS = ("l_palm", "r_palm")
 SURFACES = ("pickup", "platform")
 ROOT_HOLD_M = 0.02
 ROOT_HOLD_RAD = 0.05
-ROOT_INERTIA_KGM2 = 10.0
+# Explicit root-moment damping uses this inertia. With 10 kg m^2 (kd 184 N m s/rad) it was unstable
+# on the pelvis (kd h / I > 2): a bang-bang limit cycle at the residual bound twisted the pelvis at
+# ~1 rad/s and made the planted feet chatter and slide even for a still stand pose.
+ROOT_INERTIA_KGM2 = 0.1
 
 
 @dataclass(frozen=True)

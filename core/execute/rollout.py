@@ -66,26 +66,34 @@ def root_pd(sa: SimArrays, d: Any, root_hat: jax.Array) -> jax.Array:
     return sa.root_kp * err - sa.root_kd * d.qvel[0:6]
 
 
-def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps):
-    """S physics steps with PD re-evaluated each substep against the interpolated target.
+def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps, dt_s):
+    """S physics steps with the law re-evaluated each substep against the interpolated target.
 
-    q0, q1: (nq,) draft poses at k and k+1; hinges interpolate linearly, the root PD (inside
-    the residual, bounded) tracks q1's root."""
+    Per hinge the muscle torque is the tracking PD plus feed-forward, damping included, within
+    the strength limit:  u = clip(τ̄_ff + Δτ + α·(kp·(q̂ − q) + kd·(q̂̇ − q̇)), ±strength),
+    q̂ interpolated linearly from q0 to q1 (q̂̇ = its slope). The model integrates the damping
+    −α·kd·q̇ implicitly (dof_damping), so the motor command is u + α·kd·q̇ (motors are not
+    ctrl-clamped by MuJoCo; the law clips u). Measured on the nominal draft: with the damping
+    outside the strength budget (the old law), shoulders lagged the reach by 0.6 rad while
+    saturated (kd·q̂̇ alone exceeded their strength); with it inside, 0.03-0.06 rad.
+    The root residual = clip(τ̄_ff,root + Δτ_root + root PD toward q1's root, ±bound)."""
     hq = np.asarray(lay.hinge_qpos_adr)
     hv = np.asarray(lay.hinge_dof_adr)
-    limit = actuator_limit(sa)
+    qd_hat = (q1[hq] - q0[hq]) / dt_s
+    kd = alpha * sa.kd
     tau_sum = jnp.zeros(lay.nu, d.qpos.dtype)
     power = jnp.zeros((), d.qpos.dtype)
     for s in range(substeps):
         q_tgt = q0[hq] + (s / substeps) * (q1[hq] - q0[hq])
-        pd = alpha * sa.kp * (q_tgt - d.qpos[hq])  # damping −α_d·k_d·q̇ is implicit (dof_damping)
-        fb = jnp.concatenate([pd, root_pd(sa, d, q1[0:7])])
-        tau = jnp.clip(tau_ff + dtau + fb, -limit, limit)
-        d = _as_dtypes(mjx.step(m_k, d.replace(ctrl=tau)), d)
         qd = d.qvel[hv]
-        joint_tau = tau[:N_HINGE] - alpha * sa.kd * qd
-        power = power + jnp.sum(jax.nn.relu(joint_tau * qd))
-        tau_sum = tau_sum + tau
+        fb = alpha * sa.kp * (q_tgt - d.qpos[hq]) + kd * (qd_hat - qd)
+        u = jnp.clip(tau_ff[:N_HINGE] + dtau[:N_HINGE] + fb, -sa.torque_limit, sa.torque_limit)
+        res = jnp.clip(tau_ff[N_HINGE:] + dtau[N_HINGE:] + root_pd(sa, d, q1[0:7]),
+                       -sa.residual_limit, sa.residual_limit)  # fmt: skip
+        ctrl = jnp.concatenate([u + kd * qd, res])
+        d = _as_dtypes(mjx.step(m_k, d.replace(ctrl=ctrl)), d)
+        power = power + jnp.sum(jax.nn.relu(u * d.qvel[hv]))
+        tau_sum = tau_sum + jnp.concatenate([u, res])
     return d, tau_sum / substeps, power / substeps
 
 
@@ -105,7 +113,17 @@ def make_step(lay: Layout, substeps: int, controller: Controller | None) -> Call
             dtau, alpha, cstate = controller(ctrl_params, cstate, observation(lay, d, draft_k))
             m_k = sa.m.replace(dof_damping=sa.base_damping.at[hv].set(alpha * sa.kd))
         d, tau, power = _substeps(
-            lay, sa, m_k, d, tau_ff, dtau, alpha, draft_k["q_hat"], draft_k["q_next"], substeps
+            lay,
+            sa,
+            m_k,
+            d,
+            tau_ff,
+            dtau,
+            alpha,
+            draft_k["q_hat"],
+            draft_k["q_next"],
+            substeps,
+            sa.m.opt.timestep * substeps,
         )
         out = frame_facts(lay, m_k, d)
         out.update(qpos=d.qpos, qvel=d.qvel, tau=tau, power_pos_w=power)

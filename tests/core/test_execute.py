@@ -239,3 +239,43 @@ def test_strict_mode_bound_zero_applies_no_residual(win):
 
 def m_res(win, fr):
     return _metrics(win, fr)["phys/root_residual_peak_bw"]
+
+
+def _c_reference(win, units):
+    from core.execute.c_reference import Gains, rollout_c
+
+    sim, sa, lay = win["sim"], win["sa"], win["lay"]
+    limit = np.concatenate([np.asarray(sa.torque_limit), np.asarray(sa.residual_limit)])
+    da = win["da"]
+    return rollout_c(sim.mj_model, Gains.from_sim_arrays(sa), np.asarray(lay.hinge_qpos_adr),
+                     np.asarray(da.qpos, float), np.asarray(da.qvel[0], float),
+                     np.asarray(units, float) * limit, sim.spec.execution.substeps)  # fmt: skip
+
+
+def test_mjx_rollout_matches_the_mujoco_c_reference_of_the_same_law(win):
+    # the benchmark's CPU reference (core.execute.c_reference) runs the execution law of
+    # core.execute.rollout in MuJoCo C: same model, feed-forward and gains -> same motion
+    (_, _, fr), _ = _loss_grad(win)
+    c = _c_reference(win, win["params"]["tau_ff"])
+    q_mjx = np.asarray(fr["qpos"])
+    hq = np.asarray(win["lay"].hinge_qpos_adr)
+    assert np.isfinite(c["qpos"]).all()
+    root = np.abs(q_mjx[:, 0:3] - c["qpos"][:, 0:3]).max(axis=1)
+    # measured: 1.4e-5 m after one step, 1.3 cm at most over the 24 contact-rich steps (float32
+    # MJX vs float64 C: palm/box contacts switch on at slightly different steps, then diverge)
+    assert root[:4].max() < 1e-3, root
+    assert root.max() < 0.03, root
+    assert np.abs(q_mjx[:4, hq] - c["qpos"][:4, hq]).max() < 1e-2  # hinges, rad
+
+
+def test_tracking_law_keeps_the_damping_inside_the_strength_budget(win):
+    # the law tracks the draft's velocity: kd·(q̂̇ − q̇), with u (damping included) clipped to
+    # the strength. The old law (damping toward zero velocity, outside the budget) lagged the
+    # nominal reach by 0.6 rad at the shoulders; with the inverse-dynamics feed-forward the
+    # hinges now follow the grasp window closely and no hinge command exceeds its strength.
+    c = _c_reference(win, win["params"]["tau_ff"])
+    hq = np.asarray(win["lay"].hinge_qpos_adr)
+    lag = np.abs(c["qpos"][:, hq] - np.asarray(win["da"].qpos)[:, hq])
+    assert lag.max() < 0.15, lag.max(axis=0)
+    limit = np.asarray(win["sa"].torque_limit)
+    assert (np.abs(c["tau"][:, :29]) <= limit * (1 + 1e-6)).all()

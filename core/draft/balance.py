@@ -1,0 +1,122 @@
+"""Static balance of a draft: keep the whole-body centre of mass (worker + held object) over the
+support of the planted feet, by shifting the pelvis (the limbs are then re-corrected onto
+their feet and palm targets).
+
+Why: the executed humanoid fell forward at the nominal grasp/lift with the root residual at
+5 % of body weight. Measured on the nominal draft before this pass: the combined COM passed
+5 cm beyond the toes at the grasp (support x in [0.940, 1.177] m, COM x 0.888 m) and 11 cm
+behind the heels in the retreat; no joint torque within strength can hold such a pose (the
+feet cannot push the centre of pressure outside the soles), only the residual.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from core.draft.frames import rz
+
+MARGIN_M = 0.04  # COM kept this far inside the sole bounding box of the planted feet
+ITERS = 0  # shift → re-correct passes. Off: measured on the nominal draft (C reference of the
+# execution law, residual 5-20 % BW), 4 passes brought the COM from 9.2 cm outside the 4 cm margin
+# to 1.3 cm but did not delay the fall (frame 68 vs 67 at 5 %, 134 vs 165 at 10 %), raised the
+# limb-correction error from 4 mm to 5 cm (shifted pelvis, arms out of reach) and tripled the
+# drafting time; the diagnostics below are still reported for every draft
+SMOOTH_S = 0.15  # Gaussian σ of the shift along time (no velocity jumps)
+GAIN = 1.3  # pelvis shift per metre of COM error (the pelvis carries ~ 3/4 of the COM along)
+
+
+def sole_geoms(m: mujoco.MjModel) -> list[list[int]]:
+    return [[m.geom(f"{s}_sole{i}_geom").id for i in range(4)] for s in ("l", "r")]
+
+
+def com_and_support(sim, qpos: np.ndarray, feet_on: np.ndarray, held: np.ndarray):
+    """Per frame: whole-body COM (object included where `held`) (K, 3) and the planted sole
+    sphere centres (list of (n, 3))."""
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    obj = int(sim.body_ids["object"])
+    hum = np.array([b for b in range(1, m.nbody) if b != obj])
+    soles = sole_geoms(m)
+    com = np.empty((len(qpos), 3))
+    sup = []
+    for k, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        w = m.body_mass[hum]
+        c, total = (w[:, None] * d.xipos[hum]).sum(0), w.sum()
+        if held[k]:
+            c, total = c + m.body_mass[obj] * d.xipos[obj], total + m.body_mass[obj]
+        com[k] = c / total
+        pts = [d.geom_xpos[g] for f in range(2) if feet_on[k, f] > 0.5 for g in soles[f]]
+        sup.append(np.array(pts).reshape(-1, 3))
+    return com, sup
+
+
+def com_offsets(com: np.ndarray, sup: list, yaw: np.ndarray, margin: float) -> np.ndarray:
+    """(K, 2) world xy move that brings each COM into its support box shrunk by `margin`
+    (the box of the sole centres in the stance frame's axes); 0 where no foot is planted or
+    only one is (walking balance is dynamic, not static)."""
+    out = np.zeros((len(com), 2))
+    for k, pts in enumerate(sup):
+        if len(pts) < 8:  # both feet planted
+            continue
+        r = rz(float(yaw[k]))[:2, :2]
+        local = pts[:, :2] @ r
+        c = com[k, :2] @ r
+        lo, hi = local.min(0) + margin, local.max(0) - margin
+        mid = 0.5 * (local.min(0) + local.max(0))
+        lo, hi = np.where(lo > hi, mid, lo), np.where(lo > hi, mid, hi)
+        out[k] = (np.clip(c, lo, hi) - c) @ r.T
+    return out
+
+
+def tl_times(tl, k: int, dt: float) -> np.ndarray:
+    return np.arange(k) * dt
+
+
+def smooth(x: np.ndarray, sigma_frames: float) -> np.ndarray:
+    r = int(np.ceil(3 * sigma_frames))
+    if r == 0:
+        return x
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma_frames) ** 2)
+    k /= k.sum()
+    xp = np.concatenate([np.repeat(x[:1], r, 0), x, np.repeat(x[-1:], r, 0)])
+    return np.stack([np.convolve(xp[:, j], k, mode="valid") for j in range(x.shape[1])], 1)
+
+
+def balance(sim, tl, correct, dt: float) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Iterate pelvis shifts until the COM sits inside the shrunk support.
+
+    Args:
+      correct: root_shift (K, 3) or None -> (qpos (K, nq), limb error (K,)) (the drafter's
+        per-frame limb correction).
+    Returns: (qpos, limb errors, diagnostics with the COM margin before and after)."""
+    qpos, err = correct(None)
+    held = tl.palms_on > 0.5
+    # the handling phases only (up to the release): the retreat's free arms would be dragged
+    # through the platform by a pelvis shift
+    active = np.asarray(tl_times(tl, len(qpos), dt)) <= tl.events_s["release"]
+    shift = np.zeros((len(qpos), 3))
+    before = None
+    for _ in range(ITERS):
+        com, sup = com_and_support(sim, qpos, tl.feet_on, held)
+        off = com_offsets(com, sup, tl.frame[:, 2], MARGIN_M) * active[:, None]
+        worst = float(np.linalg.norm(off, axis=1).max())
+        before = worst if before is None else before
+        if worst < 0.005:
+            break
+        shift[:, :2] += GAIN * smooth(off, SMOOTH_S / dt)
+        qpos, err = correct(shift)
+    com, sup = com_and_support(sim, qpos, tl.feet_on, held)
+    after = np.linalg.norm(com_offsets(com, sup, tl.frame[:, 2], MARGIN_M), axis=1)
+    inside = np.linalg.norm(com_offsets(com, sup, tl.frame[:, 2], 0.0), axis=1)
+    diag = {
+        "com_margin_target_m": MARGIN_M,
+        "com_outside_margin_before_m": before if before is not None else float(after[active].max()),
+        "com_outside_margin_after_m": float(after[active].max()),
+        "com_outside_support_after_m": float(inside[active].max()),
+        "com_outside_support_retreat_m": float(inside[~active].max(initial=0.0)),
+        "pelvis_shift_max_m": float(np.linalg.norm(shift[:, :2], axis=1).max()),
+    }
+    return qpos, err, diag

@@ -1,0 +1,92 @@
+"""The execution control law of core.execute.rollout in plain MuJoCo C (CPU reference).
+
+Same law, same model: per control step k and substep s,
+  u = clip(τ̄_ff[k] + α·(kp·(q̂_k + s/S (q̂_{k+1} − q̂_k) − q) + kd·(q̂̇ − q̇)), ±strength)
+(the muscle torque, damping included, within the strength limit), applied as ctrl = u + α·kd·q̇
+because the model integrates the damping −α·kd·q̇ implicitly (dof_damping); the root residual
+= clip(τ̄_ff,root + root PD, ±bound). Used as the speed
+reference of the MJX rollout (bench/) and for fast what-if diagnostics of a draft (no JAX
+compile). Not differentiable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Host copies of the law's numbers (from core.execute.layout.SimArrays)."""
+
+    kp: np.ndarray  # (29,)
+    kd: np.ndarray  # (29,) joint damping (the model's dof_damping)
+    torque_limit: np.ndarray  # (29,)
+    residual_limit: np.ndarray  # (6,)
+    root_kp: np.ndarray  # (6,)
+    root_kd: np.ndarray  # (6,)
+
+    @classmethod
+    def from_sim_arrays(cls, sa) -> Gains:
+        f = lambda x: np.asarray(x, dtype=float)  # noqa: E731
+        return cls(f(sa.kp), f(sa.kd), f(sa.torque_limit), f(sa.residual_limit), f(sa.root_kp),
+                   f(sa.root_kd))  # fmt: skip
+
+
+def _quat_err_local(q: np.ndarray, q_hat: np.ndarray) -> np.ndarray:
+    w = q[0] * q_hat[0] + q[1:] @ q_hat[1:]
+    v = q[0] * q_hat[1:] - q_hat[0] * q[1:] - np.cross(q[1:], q_hat[1:])
+    return 2.0 * np.sign(w + 1e-12) * v
+
+
+def root_pd(g: Gains, d: mujoco.MjData, root_hat: np.ndarray) -> np.ndarray:
+    err = np.concatenate([root_hat[0:3] - d.qpos[0:3], _quat_err_local(d.qpos[3:7], root_hat[3:7])])
+    return g.root_kp * err - g.root_kd * d.qvel[0:6]
+
+
+def rollout_c(
+    m: mujoco.MjModel,
+    g: Gains,
+    hinge_qadr: np.ndarray,
+    q_hat: np.ndarray,
+    qvel0: np.ndarray,
+    tau_ff: np.ndarray,
+    substeps: int,
+    hinge_bounds: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """Execute H = len(tau_ff) control steps from draft frame 0 in MuJoCo C.
+
+    Args:
+      q_hat: (H+1, nq) draft poses; tau_ff: (H, nu) feed-forward in N·m / N (not units).
+      hinge_bounds: (H, 2, 29) per-step muscle torque bounds (lo, hi); default ±strength.
+    Returns: qpos, qvel (H+1, ·), tau (H, nu) mean over substeps, root residual share."""
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = q_hat[0], qvel0
+    mujoco.mj_forward(m, d)
+    h = len(tau_ff)
+    n_h = len(hinge_qadr)
+    hinge_dadr = np.asarray(hinge_qadr) - 1  # one free joint before the hinges
+    qpos, qvel = np.empty((h + 1, m.nq)), np.empty((h + 1, m.nv))
+    taus = np.zeros((h, m.nu))
+    qpos[0], qvel[0] = d.qpos, d.qvel
+    for k in range(h):
+        qd_hat = (q_hat[k + 1, hinge_qadr] - q_hat[k, hinge_qadr]) / (m.opt.timestep * substeps)
+        for s in range(substeps):
+            tgt = q_hat[k, hinge_qadr] + (s / substeps) * (q_hat[k + 1, hinge_qadr]
+                                                           - q_hat[k, hinge_qadr])  # fmt: skip
+            qd = d.qvel[hinge_dadr]
+            fb = g.kp * (tgt - d.qpos[hinge_qadr]) + g.kd * (qd_hat - qd)
+            lo, hi = (-g.torque_limit, g.torque_limit) if hinge_bounds is None else hinge_bounds[k]
+            u = np.clip(tau_ff[k, :n_h] + fb, lo, hi)
+            res = np.clip(tau_ff[k, n_h:] + root_pd(g, d, q_hat[k + 1]), -g.residual_limit,
+                          g.residual_limit)  # fmt: skip
+            d.ctrl[:] = np.concatenate([u + g.kd * qd, res])  # the model integrates -kd q̇
+            mujoco.mj_step(m, d)
+            taus[k] += np.concatenate([u, res]) / substeps
+        qpos[k + 1], qvel[k + 1] = d.qpos, d.qvel
+        if not np.isfinite(d.qpos).all():
+            qpos[k + 1 :], qvel[k + 1 :] = np.nan, np.nan
+            break
+    return {"qpos": qpos, "qvel": qvel, "tau": taus}
