@@ -1,0 +1,48 @@
+"""The execution law in MuJoCo C (core.execute.c_reference): stability of a still stand."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _still(sim, steps: int, root_inertia: float | None = None):
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from core.execute import layout
+    from core.execute.c_reference import Gains, rollout_c
+
+    sa = layout.make_sim_arrays(sim)
+    if root_inertia is not None:  # the damping the root PD would get with this inertia
+        bound = np.asarray(sim.residual_limit, float)
+        kp = bound[3:] / layout.ROOT_HOLD_RAD
+        kd = np.asarray(sa.root_kd).copy()
+        kd[3:] = 2.0 * np.sqrt(kp * root_inertia)
+        sa = dataclasses.replace(sa, root_kd=jnp.asarray(kd, jnp.float32))
+    q = np.repeat(np.asarray(sim.qpos_stand, float)[None], steps + 1, 0)
+    out = rollout_c(sim.mj_model, Gains.from_sim_arrays(sa), np.asarray(sim.hinge_qpos_adr), q,
+                    np.zeros(sim.mj_model.nv), np.zeros((steps, sim.mj_model.nu)), 2)  # fmt: skip
+    hv = np.asarray(sim.hinge_dof_adr)
+    return np.abs(out["qvel"][:, hv]).max(axis=1), out
+
+
+def test_still_stand_is_quiet_under_the_execution_law(sim_small):
+    # measured on the nominal model: with the root-moment damping sized for 10 kg m^2 the residual
+    # PD went bang-bang at its bound, the lumbar twist and the pelvis yaw chattered at ~1 rad/s
+    # from the 12th frame on and the planted feet slid; with the pelvis-sized damping the hinges
+    # stay below 0.02 rad/s for the whole 2 s
+    speed, out = _still(sim_small, 60)
+    assert np.isfinite(out["qpos"]).all()
+    assert speed[10:].max() < 0.05, speed
+    old, _ = _still(sim_small, 60, root_inertia=10.0)
+    assert old[10:].max() > 0.3, old  # the old damping really was the cause
+
+
+def test_c_reference_respects_the_strength_limits(sim_small):
+    from core.execute import layout
+
+    _, out = _still(sim_small, 20)
+    sa = layout.make_sim_arrays(sim_small)
+    assert (np.abs(out["tau"][:, :29]) <= np.asarray(sa.torque_limit) * (1 + 1e-6)).all()
+    assert (np.abs(out["tau"][:, 29:]) <= np.asarray(sa.residual_limit) * (1 + 1e-6)).all()
