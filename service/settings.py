@@ -39,7 +39,7 @@ class Settings(BaseSettings):
     run_migrations: bool = Field(True, description="alembic upgrade head at start-up")
     executor: str = Field(
         "local",
-        description="where a sweep's batch tasks run: local (in the worker) | ray (the cluster "
+        description="where sweep/eval batch tasks run: local (in the worker) | ray (the cluster "
         "at RAY_ADDRESS, else a local Ray on 127.0.0.1; trusted networks only)",
     )
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable, Sequence
@@ -9,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from core.evaluate.batch import BatchSettings
-from core.evaluate.trials import Trial, sample_trials
+from core.evaluate.trials import Trial
 from core.spec import SpecError, VariantSpec
 
 ALL_METHODS = ("draft-only", "pd-only", "exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
@@ -77,6 +78,53 @@ def _execute(jobs, methods, ex, batch, progress, stop, keep_arrays) -> tuple[dic
     return records, signals, info
 
 
+def eval_batch(
+    spec: dict[str, Any],
+    trials: Sequence[dict[str, Any]],
+    settings: dict[str, Any],
+    draft_fn: Callable[[Any], Any] | None = None,
+    *,
+    progress: Callable[[dict], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> dict[str, Any]:
+    """The per-batch work of an eval, the one callable an executor runs (here or on a Ray
+    worker): sample, build and draft trials {"seed", "index"} of the spec's trial family, run
+    every method on them → {"records": {method: [record]}, "signals", "infeasible", "batch":
+    {method: run_jobs info}}. settings: {"methods", "window", "batch": BatchSettings fields,
+    "keep_arrays"}. Trial i of seed s depends only on (s, i) (core.evaluate.trials)."""
+    from core.evaluate.trials import sample_trial
+    from core.spec import parse_spec
+
+    nominal = parse_spec(spec)
+    window = tuple(settings["window"]) if settings.get("window") else None
+    seeds = list(dict.fromkeys(int(t["seed"]) for t in trials))
+    jobs, infeasible = [], []
+    t0 = time.perf_counter()
+    for s in seeds:
+        mine = [sample_trial(nominal, int(t["index"]), s) for t in trials if int(t["seed"]) == s]
+        j, inf = _prepare(mine, s, window, draft_fn, progress)
+        jobs += j
+        infeasible += inf
+    t_prep = time.perf_counter() - t0
+    methods = list(settings["methods"])
+    batch = BatchSettings(**(settings.get("batch") or {}))
+    records, signals, info = (
+        _execute(
+            jobs, methods, nominal.execution, batch, progress, should_stop, settings["keep_arrays"]
+        )
+        if jobs
+        else ({m: [] for m in methods}, {m: [] for m in methods}, {})
+    )
+    return {
+        "records": records,
+        "signals": signals,
+        "infeasible": infeasible,
+        "batch": info,
+        "horizon": int(jobs[0].da.qpos.shape[0]) - 1 if jobs else None,
+        "prepare_s": t_prep,
+    }
+
+
 def run_eval(
     spec: VariantSpec,
     *,
@@ -90,6 +138,7 @@ def run_eval(
     draft_fn: Callable[[Any], Any] | None = None,
     keep_arrays: bool = False,
     should_stop: Callable[[], bool] | None = None,
+    executor: Any = None,
 ) -> dict[str, Any]:
     """Sample `trials` trials per seed (seeds spec.execution.seed + 0..seeds-1), run every
     method on the same trials, aggregate Table 3; write table.md/json and Figs 2–4 if out_dir.
@@ -102,25 +151,42 @@ def run_eval(
     methods = check_methods(methods)
     if not 1 <= seeds <= 1000:
         raise SpecError([f"seeds: must be 1..1000 (got {seeds})"])
+    from core.evaluate.executors import get_executor
+
+    if not 1 <= trials <= 100_000:
+        raise SpecError([f"trials: must be 1..100000 (got {trials})"])
+    ex = get_executor(executor)
     t0 = time.perf_counter()
     seed_list = [spec.execution.seed + k for k in range(seeds)]
-    jobs, infeasible = [], []
-    for s in seed_list:
-        j, inf = _prepare(sample_trials(spec, trials, s), s, window, draft_fn, progress)
-        jobs += j
-        infeasible += inf
-    t_prep = time.perf_counter() - t0
-    records, signals, info = (
-        _execute(jobs, methods, spec.execution, batch, progress, should_stop, keep_arrays)
-        if jobs
-        else ({m: [] for m in methods}, {m: [] for m in methods}, {})
+    descriptors = [{"seed": s, "index": i} for s in seed_list for i in range(trials)]
+    settings = {
+        "methods": methods,
+        "window": list(window) if window else None,
+        "batch": dataclasses.asdict(batch or BatchSettings()),
+        "keep_arrays": keep_arrays,
+    }
+    parts = ex.run_batches(
+        eval_batch,
+        spec.model_dump(mode="json"),
+        descriptors,
+        settings,
+        draft_fn,
+        progress=progress,
+        should_stop=should_stop,
     )
+    records = {m: [r for p in parts for r in p["records"][m]] for m in methods}
+    signals = {m: [x for p in parts for x in p["signals"][m]] for m in methods}
+    infeasible = [x for p in parts for x in p["infeasible"]]
+    info = next((p["batch"] for p in parts if p["batch"]), {})
+    info = {m: {**v, "executor": ex.name, "tasks": len(parts)} for m, v in info.items()}
+    t_prep = sum(p["prepare_s"] for p in parts)  # sampled, built, drafted in the batches
     for m in methods:
         records[m] += [
             {**r, "phys/success": False, "phys/failure_class": "infeasible", "executed": False}
             for r in infeasible
         ]
-    horizon = int(jobs[0].da.qpos.shape[0]) - 1 if jobs else spec.execution.horizon
+    horizon = next((p["horizon"] for p in parts if p["horizon"] is not None), None)
+    horizon = spec.execution.horizon if horizon is None else horizon
     table = {
         "title": f"Object-carrying results — {spec.name}",
         "methods": methods,

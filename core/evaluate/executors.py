@@ -1,8 +1,9 @@
-"""Executors: where the batch tasks of a sweep run (in this process, or on a Ray cluster).
+"""Executors: where the batch tasks of a sweep or eval run (in this process, or on Ray).
 
-A sweep's grid of cells × replays is a list of trial descriptors; a *batch function*
-`fn(spec: dict, trials: list[dict], settings: dict, *extra, progress=None, should_stop=None)`
-turns one slice of it into per-trial outcome rows (core.evaluate.sweep.sweep_batch). An
+A sweep's grid of cells × replays (an eval's seeds × trials) is a list of trial descriptors; a
+*batch function* `fn(spec: dict, trials: list[dict], settings: dict, *extra, progress=None,
+should_stop=None)` turns one slice of it into per-trial outcome rows
+(core.evaluate.sweep.sweep_batch, core.evaluate.eval.eval_batch). An
 executor splits the descriptors into batches, runs `fn` on each and returns the per-batch
 results in descriptor order; the caller (the process that holds the job's lease) gathers the
 rows and writes the result, fenced, as for any job.
