@@ -80,7 +80,7 @@ def _startup(settings: Settings) -> ServiceState:
             for owner, key in keys:
                 install_key(s, owner, key)
     reader = db.read_session_factory(engine)
-    single = db.single_read_engine(engine)
+    single = db.single_read_engine(engine, pool_size=STATUS_READ_THREADS)
     return ServiceState(
         settings=settings, engine=engine, factory=factory, reader=reader, single=single
     )
@@ -154,6 +154,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             reaper.cancel()
             if state.local is not None:
                 await anyio.to_thread.run_sync(state.local.stop)
+            if state.single is not None:
+                db.dispose_single_read(state.single)
             state.engine.dispose()
 
     app = FastAPI(

@@ -73,13 +73,22 @@ def read_session_factory(engine: Engine) -> sessionmaker[Session]:
     return sessionmaker(engine.execution_options(**{READ_ONLY: True}), expire_on_commit=False)
 
 
-def single_read_engine(engine: Engine) -> Engine:
-    """The engine (same pool) for reads of one statement, outside any transaction: a single
-    SELECT sees one consistent snapshot on its own. SQLite: no BEGIN is emitted (WAL: never
-    waits for the write lock). PostgreSQL: autocommit, so no BEGIN/ROLLBACK round trips."""
+def single_read_engine(engine: Engine, pool_size: int = 4) -> Engine:
+    """An engine for reads of one statement, outside any transaction: a single SELECT sees
+    one consistent snapshot on its own. SQLite: `engine` (same pool) emitting no BEGIN (WAL:
+    never waits for the write lock). PostgreSQL: its own small autocommit pool without the
+    pre-ping, so a read is one round trip; the caller retries a read once on a connection
+    that turns out dead (service.status). Dispose it with dispose_single_read."""
     if engine.dialect.name == "sqlite":
         return engine.execution_options(**{READ_ONLY: True, NO_BEGIN: True})
-    return engine.execution_options(isolation_level="AUTOCOMMIT")
+    return create_engine(
+        engine.url, pool_size=pool_size, max_overflow=pool_size, isolation_level="AUTOCOMMIT"
+    )
+
+
+def dispose_single_read(single: Engine) -> None:
+    if single.dialect.name != "sqlite":  # SQLite's shares the main engine's pool
+        single.dispose()
 
 
 @contextmanager

@@ -46,7 +46,7 @@ def test_status_read_is_one_statement_without_the_spec(
     with app_client(url, tmp_path) as client:
         body = {"kind": "execute", "method": "draft-only", "spec": small_spec_data}
         jid = client.post("/v1/jobs", json=body, headers=auth()).json()["id"]
-        engine = client.app.state.svc.engine
+        engine = client.app.state.svc.single  # the engine status reads run on
         seen: list[str] = []
 
         def record(conn, cursor, statement, params, context, many) -> None:  # type: ignore[no-untyped-def]
