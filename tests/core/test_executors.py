@@ -2,15 +2,16 @@
 the local executor and by Ray (a local Ray on this machine, CPU only, every server on
 127.0.0.1) gives a complete grid and the same per-replay rows on the same seeds.
 
-The sweep: 2 masses × 1 friction × 1 replay, R = 0, an 8-frame window of the nominal draft
-(drafted once per session by the shared fixture), batch size 1, so the Ray run is split into 2
-batch tasks. Ray's worker process compiles its own graphs (the persistent XLA cache in
-JAX_COMPILATION_CACHE_DIR is passed to it through runtime_env).
+The sweep: 2 masses × 1 friction × 1 replay of the pd-only method (the forward physics graph:
+an exechoi R = 0 sweep compiles the BPTT step once per process, 10+ min on the shared 2-core
+CPU), an 8-frame window of the nominal draft (drafted once per session by the shared fixture),
+batch size 1, so the Ray run is split into 2 batch tasks. Ray's worker process compiles its
+own graphs (JAX_COMPILATION_CACHE_DIR is passed to it through runtime_env). Same seeds, same
+graphs, same CPU: the rows are identical exactly.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import time
 from pathlib import Path
@@ -135,7 +136,7 @@ def _sweep(spec, draft, executor, batch, **kw):
         mass_kg=MASSES,
         friction=[0.8],
         replays=1,
-        method="exechoi",
+        method="pd-only",
         window=WINDOW,
         batch=batch,
         draft_fn=lambda sim: draft,
@@ -143,6 +144,32 @@ def _sweep(spec, draft, executor, batch, **kw):
         keep_rows=True,
         **kw,
     )
+
+
+def _assert_rows_match(a: list[dict], b: list[dict]) -> None:
+    """Rows identical, every value of every row, exactly (no tolerance). Both runs are written
+    to $TMPDIR/exechoi_executor_rows.json for a failure's reader, and the largest float
+    difference is printed. (In a shared working tree, a core/ file edited while the test runs
+    makes the Ray worker, which imports the code later, run other code: that fails here.)"""
+    import json
+    import tempfile
+
+    dump = Path(tempfile.gettempdir()) / "exechoi_executor_rows.json"
+    dump.write_text(json.dumps({"local": a, "ray": b}, indent=1, default=repr))
+    worst = max(
+        (
+            abs(va - rb[k])
+            for ra, rb in zip(a, b, strict=True)
+            for k, va in ra.items()
+            if isinstance(va, float) and isinstance(rb.get(k), float)
+        ),
+        default=0.0,
+    )
+    print(f"\nlargest float difference local vs ray: {worst:.3g}")
+    same = json.dumps(a, sort_keys=True, default=repr) == json.dumps(
+        b, sort_keys=True, default=repr
+    )
+    assert same, f"local and Ray rows differ: see {dump}"
 
 
 @pytest.mark.timeout(1500)
@@ -167,9 +194,7 @@ def test_ray_sweep_matches_the_local_one_and_stays_on_loopback(local_ray, tiny_s
         assert [c["replays"] for c in env["cells"]] == [1, 1]
         assert [(r["cell"], r["replay"]) for r in doc["rows"]] == [(0, 0), (1, 0)]
         assert all(r["phys/failure_class"] is not None for r in doc["rows"])
-    # the same seeds and the same compiled graph (batch 1) on the same CPU: rows are
-    # identical exactly, every metric of every replay (no tolerance)
-    assert json.dumps(remote["rows"], sort_keys=True) == json.dumps(local["rows"], sort_keys=True)
+    _assert_rows_match(local["rows"], remote["rows"])
     for k in ("axes", "feasibility_rate", "cells"):
         assert remote["envelope"][k] == local["envelope"][k]
     b_local = local["envelope"]["settings"]["batch"]
@@ -194,3 +219,35 @@ def test_ray_sweep_stops_on_request(local_ray, tiny_sweep):
     while local_ray.available_resources().get("CPU", 0) < 1 and time.monotonic() < deadline:
         time.sleep(0.5)
     assert local_ray.available_resources().get("CPU", 0) == 1  # the killed actor's CPU is back
+
+
+@pytest.mark.timeout(1500)
+def test_ray_eval_matches_the_local_one(local_ray, nominal_path):
+    """An eval split into 2 Ray batch tasks (trials sampled, built and drafted on the Ray
+    worker): the same per-trial records as in this process, exactly (draft-only, 2 trials)."""
+    import numpy as np
+
+    from core.evaluate.batch import BatchSettings
+    from core.evaluate.eval import run_eval
+    from core.spec import load_spec
+
+    spec = load_spec(nominal_path)
+    kw = dict(trials=2, seeds=1, methods=["draft-only"], window=WINDOW,
+              batch=BatchSettings(batch_size=1), keep_arrays=True)  # fmt: skip
+    t = time.perf_counter()
+    local = run_eval(spec, executor="local", **kw)
+    t_local = time.perf_counter() - t
+    t = time.perf_counter()
+    remote = run_eval(spec, executor="ray", **kw)
+    print(f"\ntiny eval wall time: local {t_local:.1f} s, ray {time.perf_counter() - t:.1f} s")
+
+    def plain(doc):
+        return [{k: v for k, v in r.items() if k != "arrays"} for r in doc["records"]["draft-only"]]
+
+    assert sorted(r["trial"] for r in plain(local)) == [0, 1]
+    _assert_rows_match(plain(local), plain(remote))
+    for a, b in zip(local["records"]["draft-only"], remote["records"]["draft-only"], strict=True):
+        if "arrays" in a:
+            np.testing.assert_array_equal(a["arrays"]["qpos"], b["arrays"]["qpos"])
+    b = remote["settings"]["batch"]["draft-only"]
+    assert (b["executor"], b["tasks"]) == ("ray", 2)
