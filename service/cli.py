@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 import typer
@@ -51,7 +52,12 @@ def serve(
         typer.echo(f"  curl -H 'Authorization: Bearer {key}' {base}/v1/jobs")
     typer.echo(f"ExecHOI Planner at {base}/  API docs {base}/docs  OpenAPI {base}/openapi.json")
     typer.echo(f"database {settings.db_url()}  workers {settings.workers}")
-    uvicorn.run(create_app(settings), host=host, port=port, log_level="info", access_log=access_log)
+    app = create_app(settings)
+    # Everything imported so far lives as long as the process: keep it out of the cyclic
+    # collector, whose full passes over ~100k objects stalled every request for ~100 ms.
+    gc.collect()
+    gc.freeze()
+    uvicorn.run(app, host=host, port=port, log_level="info", access_log=access_log)
 
 
 def worker(
