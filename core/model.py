@@ -29,9 +29,10 @@ BASE_TIMECONST_S = 0.02  # MuJoCo's default contact time constant, raised to 2 *
 PD_HOLD_RAD = 0.1  # kp = torque limit / PD_HOLD_RAD (full torque at 0.1 rad error); at 0.25
 # the ankles (kp ~ 9.6 N m/rad per kg) were weaker than the toppling stiffness m g h_com of a
 # 95th-percentile man (h_com ~ 1.03 m) and the PD pose hold fell
-PD_DAMPING_RATIO = 0.1  # kd >= 2 zeta sqrt(kp I_eff) (I_eff: larger of the two sides) ...
-# (0.3 made kd so large that the velocity-tracking term kd·(q̂̇ − q̇) kicked the planted feet 12 cm
-# forward at the start of the nominal reach; at 0.1 they move 3 cm and the hinges track better)
+PD_DAMPING_RATIO = 0.3  # kd >= 2 zeta sqrt(kp I_eff) (I_eff: larger of the two sides) ...
+# (measured: at 0.3 the velocity-tracking term kd·(q̂̇ − q̇) kicks the planted feet 7-12 cm at the
+# start of the nominal reach, at 0.1 only 3 cm; but at 0.1 three AdamW steps on the grasp window
+# did not lower J (7.70 -> 7.35 -> 7.70) where at 0.3 they do (8.89 -> 8.81 -> 8.25 -> 7.88))
 PD_KP_H_OVER_KD = 1.0  # ... and kd >= kp * timestep / 1.0: with kd integrated implicitly, the
 # explicit spring is then stable even for light joints (first-order limit kp * h / kd < 2)
 
