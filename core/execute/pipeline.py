@@ -55,6 +55,10 @@ def _run_nets(method, fns, sim, lay, sa, da, d0, spec, progress, should_stop):
     from core.execute.netloop import setup_nets, summarise_outputs
 
     ex = spec.execution
+    if should_stop is not None and should_stop():
+        from core.runner import Cancelled
+
+        raise Cancelled("stopped before iteration 0 (before distilling the prior)")
     units, hinge, _ = fns.init_ff(sa, da)
     _notify(progress, {"stage": "distill", "iteration": 0, "iterations": ex.iterations})
     t = time.perf_counter()
