@@ -65,7 +65,9 @@ def main() -> None:
     units, hinge, _ = fns.init_ff(sa, da)
     out = {"window": args.window, "iterations": args.iterations, "load_avg": os.getloadavg()}
     cache = tempfile.mkdtemp(prefix="exechoi-bench-")
-    runs = [(m, m) for m in args.methods.split(",")] + ([("plain", None)] if args.plain else [])
+    methods = args.methods.split(",")
+    runs = [(f"{i}:{m}", m) for i, m in enumerate(methods)]
+    runs += [(f"{len(methods)}:plain", None)] if args.plain else []
     for name, method in runs:
         t = time.perf_counter()
         kw = {}

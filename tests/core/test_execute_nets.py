@@ -5,8 +5,8 @@ method (exechoi and the four ablations) traces the same graph, because the switc
 traced array (core.execute.netloop). The window is the reach before the grasp (feet on the
 floor, palms closing on the box): in the grasp window itself the contact term is
 discontinuous in the parameters (the touching masks flip), and J was not monotone over three
-iterations for any method (measured 2026-12-12, H = 8: no-pcrnn 0.654 -> 0.666 -> 0.938 ->
-0.651), so a decrease there would test luck rather than the loop.
+iterations for any method with the PD law of 23:05 UTC 2026-12-12 (H = 8: no-pcrnn 0.654 ->
+0.666 -> 0.938 -> 0.651), so a decrease there would test the physics of the day, not the loop.
 """
 
 from __future__ import annotations
