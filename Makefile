@@ -26,9 +26,8 @@ lint: setup
 	$(BIN)/ruff format --check .
 	$(BIN)/lint-imports
 
-test: lint  ## ruff, import contracts, then the whole pytest suite
-	$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
-	  if [ $$rc -eq 5 ]; then echo "pytest collected no tests: failing"; exit 1; fi; exit $$rc
+test: lint  ## ruff, import contracts, then the whole pytest suite (tests/run_suite.sh)
+	BIN=$(BIN) PYTEST_ARGS="$(PYTEST_ARGS)" bash tests/run_suite.sh
 
 test-fast: setup
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
