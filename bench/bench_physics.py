@@ -1,7 +1,12 @@
 """Forward-only physics throughput of the nominal scene: MJX at several batch sizes vs MuJoCo C.
 
 Usage: python bench/bench_physics.py [--batches 1,64,512,4096] [--steps 100] [--json OUT]
-Prints one JSON record per configuration (device, batch, steps/s, compile s).
+    [--variants upstream-solver,no-contact,iter1 --variant-batch 4096]
+Prints one JSON record per configuration (device, batch, steps/s, compile s, active contacts).
+Variants are diagnostics only (why a batch runs at the speed it does), never product settings:
+upstream-solver = MJX's own while_loop Newton solver instead of core.mjx_patches' fixed scan
+(stops once every batch member converged); no-contact = contacts disabled; iter1 = one Newton
+iteration and 4 line-search steps.
 """
 
 from __future__ import annotations
@@ -43,8 +48,26 @@ def bench_c(sim, steps: int) -> dict:
     }
 
 
-def bench_mjx(sim, batch: int, steps: int) -> dict:
+def variant_model(sim, variant: str):
+    """The MJX model for a diagnostic variant (see the module docstring)."""
+    from mujoco.mjx._src.types import DisableBit
+
     mx = sim.mjx_model
+    if variant in ("base", "upstream-solver"):
+        return mx
+    if variant == "no-contact":
+        return mx.replace(opt=mx.opt.replace(disableflags=mx.opt.disableflags | DisableBit.CONTACT))
+    if variant == "iter1":
+        return mx.replace(opt=mx.opt.replace(iterations=1, ls_iterations=4))
+    raise ValueError(f"unknown variant {variant!r}")
+
+
+def bench_mjx(sim, batch: int, steps: int, variant: str = "base") -> dict:
+    from core import mjx_patches
+
+    mx = variant_model(sim, variant)
+    if variant == "upstream-solver":
+        mjx_patches.revert()
     d0 = mjx.make_data(mx).replace(qpos=jnp.asarray(sim.qpos_stand, jnp.float32))
     d0 = mjx.forward(mx, d0)
     key = jax.random.PRNGKey(0)
@@ -70,9 +93,15 @@ def bench_mjx(sim, batch: int, steps: int) -> dict:
     out = f(db)
     jax.block_until_ready(out.qpos)
     run_s = time.perf_counter() - t0
+    if variant == "upstream-solver":
+        mjx_patches.apply()
+    dist = np.asarray(out._impl.contact.dist)  # (batch, ncon slots) at the last step
     return {
         "engine": "mjx",
+        "variant": variant,
         "batch": batch,
+        "contact_slots": int(dist.shape[-1]),
+        "active_contacts_mean": float((dist < 0).sum(-1).mean()),
         "steps": steps,
         "compile_and_first_s": compile_s,
         "run_s": run_s,
@@ -86,6 +115,8 @@ def main() -> None:
     ap.add_argument("--batches", default="1,64,512,4096")
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--variants", default="", help="diagnostic variants, comma list")
+    ap.add_argument("--variant-batch", type=int, default=4096)
     a = ap.parse_args()
     sim = build(load_spec(ROOT / "examples" / "lift_carry_place.yaml"))
     dev = jax.devices()[0]
@@ -103,6 +134,9 @@ def main() -> None:
     print(json.dumps(rows[-1]), flush=True)
     for b in (int(x) for x in a.batches.split(",")):
         rows.append(dict(meta, **bench_mjx(sim, b, a.steps)))
+        print(json.dumps(rows[-1]), flush=True)
+    for v in filter(None, a.variants.split(",")):
+        rows.append(dict(meta, **bench_mjx(sim, a.variant_batch, a.steps, v)))
         print(json.dumps(rows[-1]), flush=True)
     if a.json:
         a.json.write_text(json.dumps(rows, indent=2))
