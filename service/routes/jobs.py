@@ -19,7 +19,7 @@ from service.models import TERMINAL, Job, JobEvent
 from service.queue import request_cancel
 from service.schemas import JobCreate, JobList, JobPublic, StatusName
 from service.status import status_json
-from service.views import job_public
+from service.views import PUBLIC_COLUMNS, job_public
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
@@ -81,8 +81,9 @@ def list_jobs(
     with state.read() as s:
         where = [Job.owner_id == owner.id] + ([Job.status == status] if status else [])
         total = s.scalar(select(func.count()).select_from(Job).where(*where)) or 0
-        rows = s.scalars(
-            select(Job)
+        # only the public columns: a page of 200 jobs must not load 200 specs
+        rows = s.execute(
+            select(*PUBLIC_COLUMNS)
             .where(*where)
             .order_by(Job.created_at.desc(), Job.id)
             .limit(limit)

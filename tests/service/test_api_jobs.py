@@ -54,6 +54,30 @@ async def test_list_filter_and_paginate(client, job_body) -> None:
     assert [j["id"] for j in cancelled["items"]] == [ids[0]]
 
 
+async def test_list_reads_only_the_public_columns(app_and_client, job_body) -> None:
+    # a page of up to 200 jobs must not load 200 specs (the spec JSON is the big column)
+    from sqlalchemy import event
+
+    app, client = app_and_client
+    for _ in range(3):
+        assert (await _submit(client, job_body)).status_code == 202
+    statements: list[str] = []
+
+    def seen(_conn, _cursor, statement, *_a) -> None:
+        statements.append(" ".join(statement.split()).lower())
+
+    engine = app.state.svc.engine
+    event.listen(engine, "before_cursor_execute", seen)
+    try:
+        page = (await client.get("/v1/jobs?limit=200", headers=auth())).json()
+    finally:
+        event.remove(engine, "before_cursor_execute", seen)
+    assert page["total"] == 3 and len(page["items"]) == 3
+    listing = [q for q in statements if "from jobs" in q and "order by" in q]
+    assert listing, statements
+    assert all("jobs.spec," not in q and "jobs.spec " not in q for q in listing), listing
+
+
 async def test_cancel_queued_job(client, job_body) -> None:
     jid = (await _submit(client, job_body)).json()["id"]
     r = await client.post(f"/v1/jobs/{jid}/cancel", headers=auth())
