@@ -145,6 +145,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 poll_s=settings.worker_poll_s,
                 reaper_interval_s=settings.reaper_interval_s,
                 job_timeout_s=settings.job_timeout_s,
+                executor=settings.executor,
             )
         app.state.svc = state
         reaper = asyncio.create_task(_reaper(state))

@@ -76,6 +76,7 @@ def worker(
         reaper_interval_s=s.reaper_interval_s,
         max_jobs=max_jobs,
         job_timeout_s=s.job_timeout_s,
+        executor=s.executor,
     )
 
 
