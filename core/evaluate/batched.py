@@ -4,10 +4,20 @@ A Job is one execution: its model arrays (SimArrays: masses, inertias, frictions
 leaves of the MJX model), its draft arrays and its initial state. Jobs of one Layout, H, S and
 dt share one compiled graph per batch size: every leaf is stacked on a leading batch axis (a
 model is ≈ 19 kB, so broadcasting shared leaves is not worth a second graph shape).
+
+The grad methods (exechoi and its four ablations) run Module B's networks in the loop exactly
+as the single-execution runner does (core.execute.pipeline._run_nets): per job the runner's
+NetSetup (core.execute.netloop.setup_nets: fresh nets from the job's seed, the LagBioPN prior
+distilled once per draft on the inverse-dynamics teacher and cached on disk, frozen), the
+method's switches as a traced (4,) array and its optimiser mask as traced per-leaf booleans
+(clip → AdamW on every leaf, the update of a "frozen" leaf replaced by 0, which is what the
+runner's optax.multi_transform(set_to_zero) does), vmapped over the jobs. So every grad method
+shares ONE compiled step per batch size.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -35,6 +45,9 @@ class Job:
     da: Any  # DraftArrays
     qpos0: np.ndarray  # (nq,) initial state (the draft's frame 0, plus any replay noise)
     qvel0: np.ndarray  # (nv,)
+    # (sim, lay, sa, da) whose draft teaches the LagBioPN prior (a sweep's nominal draft, shared
+    # by every cell); None: the job's own (sim, lay, sa, da), as the single-execution runner
+    prior_src: tuple | None = None
 
 
 @dataclass
@@ -47,6 +60,8 @@ class JobOut:
     losses: list[float | None] = field(default_factory=list)
     finite_grad_share: list[float] = field(default_factory=list)
     skipped_updates: int = 0
+    nets: dict[str, Any] | None = None  # netloop.summarise_outputs of the final rollout
+    prior: dict[str, Any] | None = None  # the distilled prior's info (path, cached, L_dist)
 
 
 def _fns(lay: Any, horizon: int, substeps: int, dt_s: float, method: str) -> Any:
@@ -111,6 +126,94 @@ def _bptt_fns(fns: Any, ex: Any) -> dict[str, Callable]:
     return {"opt_init": jax.jit(jax.vmap(opt.init)), "step": jax.jit(step)}
 
 
+def _net_step(fns: Any, ex: Any, static: Any) -> Callable:
+    """One jitted BPTT iteration with the nets, vmapped over the batch: J and gradients of
+    (τ̄_ff, θ, φ, ρ) (netloop.net_objective), clip → AdamW per trial, the method's frozen leaves
+    kept bit-identical (traced mask), per-trial skip of non-finite updates (engine.optimise)."""
+    import equinox as eqx
+    import optax
+
+    opt = optax.chain(optax.clip_by_global_norm(ex.grad_clip), optax.adamw(ex.lr))
+
+    def one(sa, params, da, d0, w, dyn):
+        return fns.loss_grad(sa, params, da, d0, w, eqx.combine(dyn, static))
+
+    vg = jax.vmap(one, in_axes=(0, 0, 0, 0, None, 0))
+
+    def step(sa, params, da, d0, w, dyn, mask, state, last):
+        (j, _, fr), g = vg(sa, params, da, d0, w, dyn)
+        leaves = jax.tree.leaves(g)
+        n_fin = sum(jnp.sum(jnp.isfinite(x).reshape(x.shape[0], -1), axis=1) for x in leaves)
+        share = n_fin / sum(int(np.prod(x.shape[1:])) for x in leaves)
+        ok = (share >= 1.0) & jnp.isfinite(j) & jnp.logical_not(last)
+        upd, new_state = jax.vmap(opt.update)(g, state, params)
+
+        def keep(u, m):  # a frozen leaf's update is exactly 0 (set_to_zero)
+            return jnp.where(m.reshape((-1,) + (1,) * (u.ndim - 1)), u, jnp.zeros_like(u))
+
+        upd = jax.tree.map(keep, upd, mask)
+        new_params = optax.apply_updates(params, upd)
+
+        def pick(new, old):
+            return jnp.where(ok.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
+
+        params = jax.tree.map(pick, new_params, params)
+        state = jax.tree.map(pick, new_state, state)
+        return params, state, j, share, fr
+
+    return jax.jit(step)
+
+
+def _net_fns(fb: dict[str, Any], fns: Any, ex: Any, static: Any) -> dict[str, Callable]:
+    """The family's net step, built on first use around the frozen partition's static part
+    (MLP activations etc., identical for every job of one layout; checked)."""
+    import optax
+
+    if "net_step" not in fb:
+        opt = optax.chain(optax.clip_by_global_norm(ex.grad_clip), optax.adamw(ex.lr))
+        fb["net_step"] = _net_step(fns, ex, static)
+        fb["net_opt_init"] = jax.jit(jax.vmap(opt.init))
+        fb["net_static"] = static
+    ref = fb["net_static"]
+    same = jax.tree.structure(static) == jax.tree.structure(ref) and all(
+        a is b or a == b for a, b in zip(jax.tree.leaves(static), jax.tree.leaves(ref), strict=True)
+    )
+    if not same:
+        raise ValueError("batched nets: the jobs' controllers differ in their static structure")
+    return fb
+
+
+def job_nets(jobs: Sequence[Job], method: str, progress=None) -> list[tuple[Any, Any]]:
+    """(NetSetup, τ̄_ff init or None) of every job for `method`: the runner's NetSetup
+    (netloop.setup_nets); the prior is distilled once per teacher draft (then loaded from the
+    disk cache, frozen); the scene inputs are always the job's own (a sweep cell's mass and
+    friction). A job that is its own teacher also gets the runner's (unbatched) inverse-dynamics
+    τ̄_ff init, so its execution starts exactly where the single run starts."""
+    from core.execute.netloop import load_ratio, scene_context, setup_nets
+
+    ex = jobs[0].sim.spec.execution
+    done: dict[int, Any] = {}
+    out = []
+    for i, job in enumerate(jobs):
+        src = job.prior_src or (job.sim, job.lay, job.sa, job.da)
+        key = id(src[3]) if job.prior_src is not None else -1 - i
+        if key not in done:
+            sim, lay, sa, da = src
+            horizon = int(da.qpos.shape[0]) - 1
+            fns = _fns(lay, horizon, ex.substeps, ex.dt_s, method)
+            units, hinge, _ = fns.init_ff(sa, da)  # the runner's (unbatched) teacher torques
+            if progress is not None:
+                progress({"stage": "distill", "method": method, "job": i + 1, "total": len(jobs)})
+            done[key] = (setup_nets(sim, lay, sa, da, method, teacher_tau_nm=hinge), units)
+        ns, units = done[key]
+        if job.prior_src is not None:
+            inputs = dict(ns.inputs, scene=jnp.asarray(scene_context(job.sim)))
+            inputs["load"] = jnp.asarray(load_ratio(job.sim), jnp.float32)
+            ns, units = dataclasses.replace(ns, inputs=inputs), None
+        out.append((ns, units))
+    return out
+
+
 def _executable(fb: dict[str, Any], name: str, args: tuple) -> Any:
     """The ahead-of-time compiled `name` for these argument shapes/shardings (cached)."""
     key = (
@@ -145,8 +248,11 @@ def _check_stop(should_stop: Callable[[], bool] | None, where: str) -> None:
         raise Cancelled(f"stopped {where}")
 
 
-def _run_chunk(jobs, method, fb, ex, size, mesh, timeout_s, should_stop=None) -> list[JobOut]:
-    """One compiled call per stage for up to `size` jobs (padded)."""
+def _run_chunk(
+    jobs, method, fb, ex, size, mesh, timeout_s, should_stop=None, nets=None
+) -> list[JobOut]:
+    """One compiled call per stage for up to `size` jobs (padded); `nets`: the jobs' NetSetup
+    (job_nets) for a grad method, None for τ̄_ff + PD alone."""
     from core.execute.losses import default_weights
     from core.metrics.signals import positive_power_w
 
@@ -175,16 +281,34 @@ def _run_chunk(jobs, method, fb, ex, size, mesh, timeout_s, should_stop=None) ->
         frames = call("forward", sa, params, da, d0)
         return [JobOut(fr, fr["tau"][1:], fr["power_pos_w"][1:]) for fr in B.unstack(frames, n)]
     units, _, _ = call("init_ff", sa, da)
-    params = {"tau_ff": units, "ctrl": None}
-    state = fb["opt_init"](params)
+    if nets is None:  # net-less BPTT (τ̄_ff + PD only; kept for callers without nets)
+        params = {"tau_ff": units, "ctrl": None}
+        state = fb["opt_init"](params)
+        step, extra = "step", ()
+    else:
+        import equinox as eqx
+
+        own_units = [u for _, u in nets]
+        nets = [ns for ns, _ in nets]
+        if all(u is not None for u in own_units):  # the runner's init (see job_nets)
+            units = B.place(B.stack([np.asarray(u) for u in own_units], [0], size), [0], mesh)
+        dyns, statics = zip(*(eqx.partition(n.inputs, eqx.is_array) for n in nets), strict=True)
+        _net_fns(fb, _fns(jobs[0].lay, horizon, ex.substeps, ex.dt_s, method), ex, statics[0])
+        masks = [jax.tree.map(lambda lab: np.asarray(lab == "train"), n.labels) for n in nets]
+        place = lambda t: B.place(t, [0] * len(jax.tree.leaves(t)), mesh)  # noqa: E731
+        stack = lambda ts: place(B.stack(ts, [0] * len(jax.tree.leaves(ts[0])), size))  # noqa: E731
+        params = {"tau_ff": units, "ctrl": stack([n.params for n in nets])}
+        extra = (stack(list(dyns)), {"tau_ff": place(np.ones(size, bool)), "ctrl": stack(masks)})
+        state = fb["net_opt_init"](params)
+        step = "net_step"
     w = default_weights().as_array()
     losses, shares = [], []
     fr = None
     for r in range(ex.iterations + 1):
         _check_stop(should_stop, f"at iteration {r}")
         last = jnp.asarray(r == ex.iterations)
-        step_args = (sa, params, da, d0, w, state, last)
-        params, state, j, share, fr = call("step", *step_args, what=f"bptt {r}")
+        step_args = (sa, params, da, d0, w, *extra, state, last)
+        params, state, j, share, fr = call(step, *step_args, what=f"bptt {r}")
         losses.append(np.asarray(j)[:n])
         shares.append(np.asarray(share)[:n])
     outs = []
@@ -192,7 +316,13 @@ def _run_chunk(jobs, method, fb, ex, size, mesh, timeout_s, should_stop=None) ->
         ls = [float(x[i]) if math.isfinite(float(x[i])) else None for x in losses]
         sh = [float(x[i]) for x in shares]
         skipped = sum(1 for k in range(ex.iterations) if sh[k] < 1.0 or ls[k] is None)
-        outs.append(JobOut(f, f["tau"][1:], f["power_pos_w"][1:], ls, sh, skipped))
+        summary = prior = None
+        if "net" in f:
+            from core.execute.netloop import summarise_outputs
+
+            f = dict(f)
+            summary, prior = summarise_outputs(f.pop("net")), nets[i].prior_info
+        outs.append(JobOut(f, f["tau"][1:], f["power_pos_w"][1:], ls, sh, skipped, summary, prior))
     return outs
 
 
@@ -203,9 +333,12 @@ def run_jobs(
     settings: B.BatchSettings | None = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    with_nets: bool = True,
 ) -> tuple[list[JobOut], dict[str, Any]]:
     """Execute every job with `method` in chunks; returns outputs (job order) and the batch
-    settings used (batch size, devices, sharded, estimate)."""
+    settings used (batch size, devices, sharded, estimate). A grad method runs Module B's nets
+    (the single-execution runner's NetSetup per job, see the module doc); with_nets=False runs
+    τ̄_ff + PD alone (the pre-nets BPTT)."""
     settings = settings or B.BatchSettings()
     if not jobs:
         return [], {}
@@ -229,11 +362,16 @@ def run_jobs(
     mesh = B.mesh_for(settings, size)
     fb = _batched(jobs[0].lay, horizon, ex.substeps, ex.dt_s, method, ex, size, mesh)
     timeout_s = B.call_timeout_s(settings)
+    nets = None
+    if grad and with_nets:
+        _check_stop(should_stop, "before distilling the priors")
+        nets = job_nets(jobs, method, progress)
     outs: list[JobOut] = []
     for c, rng in enumerate(B.chunks(len(jobs), size)):
         _check_stop(should_stop, f"before chunk {c + 1}")
         chunk = [jobs[i] for i in rng]
-        outs += _run_chunk(chunk, method, fb, ex, size, mesh, timeout_s, should_stop)
+        mine = None if nets is None else [nets[i] for i in rng]
+        outs += _run_chunk(chunk, method, fb, ex, size, mesh, timeout_s, should_stop, mine)
         if progress is not None:
             progress(
                 {
@@ -251,6 +389,7 @@ def run_jobs(
         "sharded": mesh is not None,
         "per_trial_bytes_estimate": est,
         "timeout_s": timeout_s,
+        "nets": nets is not None,
     }
     return outs, info
 

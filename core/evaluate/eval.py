@@ -66,6 +66,9 @@ def _execute(jobs, methods, ex, batch, progress, stop, keep_arrays) -> tuple[dic
                 "losses": out.losses,
                 "skipped_updates": out.skipped_updates,
             }
+            if out.nets is not None:  # the nets ran in the loop (grad methods)
+                rec["nets"] = out.nets
+                rec["prior"] = {k: out.prior.get(k) for k in ("cached", "dist_loss", "samples")}
             if keep_arrays:
                 rec["arrays"] = {
                     "qpos": out.frames["qpos"],

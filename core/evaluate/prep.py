@@ -81,14 +81,19 @@ def make_job(
     key: np.random.Generator | None = None,
     arrays: tuple | None = None,
     draft_arrays: Any = None,
+    prior_src: tuple | None = None,
 ) -> Job:
-    """A Job from a built model and the draft it executes."""
+    """A Job from a built model and the draft it executes; prior_src (sim, lay, sa, da): the
+    model and draft that teach the nets' LagBioPN prior (default: the job's own)."""
     from core.execute.layout import make_draft_arrays
 
     lay, sa = arrays or model_arrays(sim)
     da = draft_arrays if draft_arrays is not None else make_draft_arrays(sim, lay, draft)
     q, v = initial_state(sim, draft, key)
-    return Job(label=label, sim=sim, draft=draft, lay=lay, sa=sa, da=da, qpos0=q, qvel0=v)
+    return Job(
+        label=label, sim=sim, draft=draft, lay=lay, sa=sa, da=da, qpos0=q, qvel0=v,
+        prior_src=prior_src,
+    )  # fmt: skip
 
 
 def draft_for(

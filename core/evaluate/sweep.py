@@ -98,8 +98,9 @@ def sweep_batch(
         draft = draft_for(sim0, tuple(window) if window else None)
     if not draft.feasible:
         raise Infeasible(draft.reason)
-    lay0, _ = model_arrays(sim0)
+    lay0, sa0 = model_arrays(sim0)
     da = make_draft_arrays(sim0, lay0, draft)
+    prior_src = (sim0, lay0, sa0, da)  # the nets' prior: distilled once on the fixed draft
     built: dict[int, tuple] = {}
     n_cells = len({int(t["cell"]) for t in trials})
     jobs = []
@@ -122,7 +123,7 @@ def sweep_batch(
         sim, lay, sa = built[ci]
         key = np.random.default_rng(np.random.SeedSequence([seed, ci, r]))
         label = {"cell": ci, "replay": r, "seed": int(key.integers(0, 2**31 - 1))}
-        jobs.append(make_job(label, sim, draft, key, (lay, sa), da))
+        jobs.append(make_job(label, sim, draft, key, (lay, sa), da, prior_src))
     batch = BatchSettings(**(settings.get("batch") or {}))
     outs, info = run_jobs(jobs, settings["method"], nominal.execution, batch, progress, should_stop)
     rows = [{**j.label, **score(j, o)[0]} for j, o in zip(jobs, outs, strict=True)]
