@@ -185,7 +185,13 @@ def optimise(
     from core.execute.netloop import NET_TERMS
 
     opt = make_optimizer(lr, grad_clip, labels)
-    state = opt.init(params)
+    # Commit every parameter to its device before the first call: freshly initialised arrays
+    # (the nets') are uncommitted, the optimiser's outputs are committed, and jit lowers the
+    # two differently — without this the whole BPTT graph compiled a second time at
+    # iteration 1 (measured 2026-12-17: +130 s at H = 300 on the 2-core CPU).
+    params = jax.tree.map(lambda x: jax.device_put(x, _device_of(x)), params)
+    # the optimiser state too: opt.init's arrays are uncommitted as well (update relowered)
+    state = jax.tree.map(lambda x: jax.device_put(x, _device_of(x)), opt.init(params))
     update = jax.jit(opt.update)
     w = weights.as_array() if isinstance(weights, LossWeights) else jnp.asarray(weights)
     names = TERMS if net is None else NET_TERMS
@@ -223,6 +229,12 @@ def optimise(
         if progress is not None:
             progress({"stage": "optimise", "iterations": iterations, **rec})
     return out
+
+
+def _device_of(x: Any) -> Any:
+    """The one device an array lives on (the default device for host arrays)."""
+    devs = getattr(x, "devices", None)
+    return next(iter(devs())) if callable(devs) else jax.devices()[0]
 
 
 def zero_params(lay: Layout, horizon: int, dtype=jnp.float32) -> dict[str, Any]:

@@ -24,20 +24,10 @@ ABLATIONS = ("no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
 
 
 def _slice_draft(draft, k0: int, k1: int):
-    sl = slice(k0, k1 + 1)
-    dt = float(draft.t_s[1] - draft.t_s[0])
-    return dataclasses.replace(
-        draft,
-        t_s=draft.t_s[sl] - draft.t_s[k0],
-        qpos=draft.qpos[sl].copy(),
-        qvel=draft.qvel[sl].copy(),
-        contacts=draft.contacts[sl],
-        gates=draft.gates[sl],
-        t_rel_pos=draft.t_rel_pos[sl],
-        t_rel_quat=draft.t_rel_quat[sl],
-        stage_bounds_s=np.array([0.0, (k1 - k0) * dt]),
-        events={},
-    )
+    """Frames k0..k1 of a draft as a draft of its own, without its events."""
+    from core.evaluate.prep import slice_draft
+
+    return dataclasses.replace(slice_draft(draft, k0, k1 - k0), events={})
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +58,10 @@ def nw(nominal_sim_draft, tmp_path_factory):
             "units": units, "nets": nets, "cache": cache}  # fmt: skip
 
 
-def _optimise(nw, method: str, iterations: int):
+LOWERING = "/jax/core/compile/jaxpr_to_mlir_module_duration"  # jax._src.dispatch
+
+
+def _optimise(nw, method: str, iterations: int, progress=None):
     from core.execute.engine import optimise
     from core.execute.losses import default_weights
 
@@ -78,14 +71,40 @@ def _optimise(nw, method: str, iterations: int):
     return optimise(
         nw["fns"], nw["sa"], nw["da"], nw["d0"], params,
         iterations=iterations, lr=ex.lr, grad_clip=ex.grad_clip, weights=default_weights(),
-        net=n.inputs, labels={"tau_ff": "train", "ctrl": n.labels},
+        net=n.inputs, labels={"tau_ff": "train", "ctrl": n.labels}, progress=progress,
     )  # fmt: skip
 
 
 @pytest.fixture(scope="module")
 def runs(nw):
-    """R = 3 for exechoi, R = 1 for each ablation (all on the one compiled graph)."""
-    return {"exechoi": _optimise(nw, "exechoi", 3)} | {m: _optimise(nw, m, 1) for m in ABLATIONS}
+    """R = 3 for exechoi, R = 1 for each ablation (all on the one compiled graph). For exechoi,
+    the number of XLA lowerings seen at each iteration's report (lowering comes before any
+    persistent-cache lookup, so a warm cache cannot hide a retrace)."""
+    lowered: list[str] = []
+    seen: list[int] = []
+
+    def listen(event: str, _secs: float, **kw) -> None:
+        if event == LOWERING:
+            lowered.append(str(kw.get("fun_name")))
+
+    jax.monitoring.register_event_duration_secs_listener(listen)
+    try:
+        first = _optimise(nw, "exechoi", 3, progress=lambda _m: seen.append(len(lowered)))
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listen)
+    first.lowerings_per_report = [*seen, len(lowered)]  # the last: after the final evaluation
+    first.lowered = lowered
+    return {"exechoi": first} | {m: _optimise(nw, m, 1) for m in ABLATIONS}
+
+
+def test_the_loop_compiles_once(runs):
+    # Everything the loop needs (the BPTT graph, the optimiser update, the parameter adds) is
+    # lowered during iteration 0; iterations 1.. reuse it. Failed before 2026-12-17: the nets'
+    # fresh (uncommitted) parameters and the optimiser's committed outputs lowered the whole
+    # BPTT graph twice (+130 s at H = 300 on the CPU).
+    seen = runs["exechoi"].lowerings_per_report
+    assert len(seen) == 4 and seen[0] > 0
+    assert seen[1:] == [seen[0]] * 3, (seen, runs["exechoi"].lowered[seen[0] :])
 
 
 def test_joint_bptt_lowers_j_with_every_net_on(nw, runs):
