@@ -17,12 +17,11 @@ import numpy as np
 from core.draft.frames import rz
 
 MARGIN_M = 0.04  # COM kept this far inside the sole bounding box of the planted feet
-ITERS = 0  # shift → re-correct passes. Off: measured on the nominal draft (C reference of the
-# execution law, residual 5-20 % BW), 4 passes brought the COM from 9.2 cm outside the 4 cm margin
-# to 1.3 cm but did not delay the fall (frame 68 vs 67 at 5 %, 134 vs 165 at 10 %), raised the
-# limb-correction error from 4 mm to 5 cm (shifted pelvis, arms out of reach) and tripled the
-# drafting time; the diagnostics below are still reported for every draft
-SMOOTH_S = 0.15  # Gaussian σ of the shift along time (no velocity jumps)
+ITERS = 4  # shift -> re-correct passes. On (session 3): measured in the C reference of the
+# execution law (5 % BW residual, slower reach/lift stages, knee zeta 0.1) the fall moved from
+# frame 102 to 137 and the box rose 0.22 m instead of 0.07 m; the pass now runs over the pick-up
+# only (the drafter's `until_s`) and frees the pelvis in the correction elsewhere
+SMOOTH_S = 0.25  # Gaussian σ of the shift along time (no velocity jumps)
 GAIN = 1.3  # pelvis shift per metre of COM error (the pelvis carries ~ 3/4 of the COM along)
 
 
@@ -85,18 +84,24 @@ def smooth(x: np.ndarray, sigma_frames: float) -> np.ndarray:
     return np.stack([np.convolve(xp[:, j], k, mode="valid") for j in range(x.shape[1])], 1)
 
 
-def balance(sim, tl, correct, dt: float) -> tuple[np.ndarray, np.ndarray, dict]:
+def balance(sim, tl, correct, dt: float, until_s: float | None = None) -> tuple:
     """Iterate pelvis shifts until the COM sits inside the shrunk support.
 
     Args:
-      correct: root_shift (K, 3) or None -> (qpos (K, nq), limb error (K,)) (the drafter's
-        per-frame limb correction).
+      correct: (root_shift (K, 3), root_free (K,)) or (None,) -> (qpos (K, nq), limb error (K,))
+        (the drafter's per-frame limb correction; root_free: weight of the pelvis in it).
+      until_s: shift only up to this time (default: the release).
     Returns: (qpos, limb errors, diagnostics with the COM margin before and after)."""
     qpos, err = correct(None)
+    t = np.asarray(tl_times(tl, len(qpos), dt))
     held = tl.palms_on > 0.5
     # the handling phases only (up to the release): the retreat's free arms would be dragged
     # through the platform by a pelvis shift
-    active = np.asarray(tl_times(tl, len(qpos), dt)) <= tl.events_s["release"]
+    end = tl.events_s["release"] if until_s is None else min(until_s, tl.events_s["release"])
+    active = t <= end
+    # outside the balanced window the correction may move the pelvis as without the pass (held
+    # everywhere, the planted feet skated 1.8 cm/s in the carry); blended over SMOOTH_S
+    root_free = 1.0 - smooth(active[:, None].astype(float), SMOOTH_S / dt)[:, 0]
     shift = np.zeros((len(qpos), 3))
     before = None
     for _ in range(ITERS):
@@ -107,7 +112,7 @@ def balance(sim, tl, correct, dt: float) -> tuple[np.ndarray, np.ndarray, dict]:
         if worst < 0.005:
             break
         shift[:, :2] += GAIN * smooth(off, SMOOTH_S / dt)
-        qpos, err = correct(shift)
+        qpos, err = correct(shift, root_free)
     com, sup = com_and_support(sim, qpos, tl.feet_on, held)
     after = np.linalg.norm(com_offsets(com, sup, tl.frame[:, 2], MARGIN_M), axis=1)
     inside = np.linalg.norm(com_offsets(com, sup, tl.frame[:, 2], 0.0), axis=1)

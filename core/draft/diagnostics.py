@@ -89,7 +89,8 @@ def diagnostics(sim, draft, tl) -> dict:
     rot = np.empty((len(obj), 9))
     for k, quat in enumerate(draft.qpos[:, a + 3 : a + 7]):
         mujoco.mju_quat2Mat(rot[k], quat)
-    gap = np.abs(_box_sdf(pos[:, 2:4], obj, rot.reshape(-1, 3, 3), half))
+    sdf = _box_sdf(pos[:, 2:4], obj, rot.reshape(-1, 3, 3), half)  # > 0 off the faces
+    gap = np.maximum(sdf, 0.0)
     grasped = draft.contacts[:, 2] > 0.5
     acc = np.diff(draft.qvel[:, sim.hinge_dof_adr], axis=0)
     out = {
@@ -98,6 +99,8 @@ def diagnostics(sim, draft, tl) -> dict:
         "max_joint_speed_rad_s": float(np.abs(draft.qvel[:, sim.hinge_dof_adr]).max()),
         "max_foot_skate_m_s": skate,
         "max_palm_box_gap_m": float(gap[grasped].max()) if grasped.any() else 0.0,
+        # the held palms are targeted inside the faces (core.draft.timeline.GRIP_PENETRATION_M)
+        "max_palm_box_penetration_m": float(-sdf[grasped].min()) if grasped.any() else 0.0,
         "goal_pos_err_m": float(np.linalg.norm(obj[-1] - draft.goal_pos)),
         "goal_ang_err_deg": float(
             np.degrees(quat_angle_rad(draft.qpos[-1, a + 3 : a + 7], draft.goal_quat))

@@ -25,6 +25,7 @@ from core.draft.types import Draft
 
 UNTARGETED_DECAY = 0.9  # per frame
 COLLISION_INFEASIBLE_M = 0.01  # body-scene penetration that makes a draft infeasible
+BALANCE_PAST_PICKUP_S = 0.3  # the COM-over-support pass runs until this long into the carry
 
 
 def _infeasible(sim, t, reason: str, goal, goal_quat, diag: dict) -> Draft:
@@ -50,12 +51,13 @@ def _qvel(m: mujoco.MjModel, qpos: np.ndarray, dt: float) -> np.ndarray:
     return v
 
 
-def _correct_all(sim, tl, root_shift=None) -> tuple[np.ndarray, np.ndarray]:
+def _correct_all(sim, tl, root_shift=None, root_free=None) -> tuple[np.ndarray, np.ndarray]:
     """World qpos per frame: nominal pose in the moving stance frame, object on its path, limbs
     corrected onto planted feet / grasping palms, each frame warm-started from the previous
     frame's correction (so the limb solution does not jump between IK branches). Without
     `root_shift` the correction may also shift the pelvis; with it (K, 3) the pelvis is the
-    nominal one plus that shift and only the limbs move.
+    nominal one plus that shift and only the limbs move, except by `root_free` (K,) in [0, 1]
+    (the weight of the pelvis in the correction, 1 = as without a shift).
     Returns (qpos (K, nq), worst limb position error per frame (K,))."""
     m = sim.mj_model
     d = mujoco.MjData(m)
@@ -82,7 +84,10 @@ def _correct_all(sim, tl, root_shift=None) -> tuple[np.ndarray, np.ndarray]:
         for limb, adr in tab.qadr.items():  # an untargeted limb eases back to its nominal
             if limb not in targets:
                 q[adr] = nominal[adr] + UNTARGETED_DECAY * prev_delta[adr]
-        root_w = ROOT_W if root_shift is None else 0.0
+        # where the balance pass shifts the pelvis only the limbs move; elsewhere (shift ~0:
+        # the walk, the platform) the correction may move the pelvis too, as without the pass
+        # (held at 0 everywhere, the planted feet skated 1.8 cm/s in the carry)
+        root_w = ROOT_W if root_shift is None else ROOT_W * float(root_free[k])
         out[k], errs[k] = correct_frame(m, d, tab, q, targets, root_w)
         prev_delta = out[k] - nominal
     return out, errs
@@ -161,7 +166,10 @@ def _assemble(sim, t, tl, sp, goal, goal_quat) -> Draft:
     """Corrected qpos, qvel, contact schedule, gates, T_rel and events -> a feasible Draft
     (diagnostics hold the limb-correction residuals only)."""
     dt = float(t[1] - t[0])
-    qpos, track_err, bal = balance(sim, tl, lambda shift: _correct_all(sim, tl, shift), dt)
+    # balanced over the pick-up (reach, grasp, lift: where the executed humanoid fell); at the
+    # platform a pelvis shift re-corrected the held arms with 2.4 rad/s elbow jumps
+    until = sp.span("carry")[0] + BALANCE_PAST_PICKUP_S
+    qpos, track_err, bal = balance(sim, tl, lambda *a: _correct_all(sim, tl, *a), dt, until)
     qvel = _qvel(sim.mj_model, qpos, dt)
     events = {k: int(np.ceil(v / dt - 1e-9)) for k, v in tl.events_s.items()}
     frames = np.arange(len(t))

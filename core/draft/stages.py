@@ -8,8 +8,10 @@ import numpy as np
 
 STAGES = ("approach", "reach", "grasp_lift", "carry", "place", "release", "retreat")
 WALK_STAGES = ("approach", "carry")
-# nominal durations of the manipulation stages (s), scaled together to fill the horizon
-MANIP_NOMINAL_S = {"reach": 1.0, "grasp_lift": 1.6, "place": 1.4, "release": 0.4, "retreat": 1.6}
+# nominal durations of the manipulation stages (s), scaled together to fill the horizon. Reach and
+# grasp_lift slowed (were 1.0 / 1.6 s, retreat 1.6, place 1.4, release 0.4): the 0.93 s squat-reach
+# drove the executed COM past the toes (C reference: fall at frame 52 -> 78 with 1.8 / 2.2 s)
+MANIP_NOMINAL_S = {"reach": 1.8, "grasp_lift": 2.2, "place": 1.3, "release": 0.5, "retreat": 1.5}
 MANIP_SCALE_RANGE = (0.6, 1.6)
 MIN_WALK_S = 0.3  # a walk stage shorter than this (no steps needed) is a pause
 

@@ -16,12 +16,15 @@ from core.draft.stages import StagePlan
 
 BLEND_WINDOW_S = 0.3
 GRASP_CLOSE_SHARE = 0.25  # share of grasp_lift spent closing the palms onto the faces
-LIFT_CLEAR_SHARE = 0.5
-RISE_SHARE = 0.75  # the box is halfway from the lift to the carry pose here
-PLACE_SETTLE_SHARE = 0.85  # the box reaches the goal here; the rest of `place` is a settle
-PALM_RAMP_S = 0.2  # the correction takes over / releases the palms over this time
+LIFT_CLEAR_SHARE = 0.4
+RISE_SHARE = 0.66  # the box is halfway from the lift to the carry pose here
+PLACE_SETTLE_SHARE = 0.95  # the box reaches the goal here; the rest of `place` is a settle
+PALM_RAMP_S = 0.3  # the correction takes over / releases the palms over this time
 RETREAT_SHARES = (0.45, 0.75)  # withdraw, lower keyframes (share of the retreat)
 RAISE_SPAN = (0.25, 0.70)  # share of the carry over which the box rises to clear the platform
+GRIP_PENETRATION_M = 0.025  # held palms are targeted this far inside the faces: the tracking PD
+# error itself is the squeeze a friction grip needs (targets on the faces gave ~10 N per palm and
+# the 15 kg box never left the pick-up surface in the C reference)
 
 
 @dataclass(frozen=True)
@@ -115,7 +118,9 @@ def _palm_path(t, sp: StagePlan, box, box_quat, grasp, t_grasp: float, free_palm
     r0, r1 = sp.span("release")
     close = 1.0 - minjerk((t - g0) / (t_grasp - g0))
     open_ = minjerk((t - r0) / (r1 - r0))
-    palm_pos = palm_pos - (PALM_OPEN_M * (close + open_))[:, None, None] * palm_rot[:, :, :, 2]
+    squeeze = GRIP_PENETRATION_M * (1.0 - close) * (1.0 - open_)
+    offset = squeeze - PALM_OPEN_M * (close + open_)
+    palm_pos = palm_pos + offset[:, None, None] * palm_rot[:, :, :, 2]
     a, b = sp.span("retreat")
     kt = np.array([r1, a + RETREAT_SHARES[0] * (b - a), a + RETREAT_SHARES[1] * (b - a)])
     end = int(np.searchsorted(t, r1, side="right"))
