@@ -20,12 +20,12 @@ from mujoco import mjx
 from core.execute.layout import N_HINGE, DraftArrays, Layout, SimArrays
 
 GRAVITY = 9.81
-# squeeze = GRIP_SAFETY x what friction needs to hold the object's weight. Off: measured on the
-# nominal grasp window, 1.6 lowered the initial J (4.97 vs 8.89) but three AdamW steps then raised
-# it (-> 6.83; the squeezed palm contacts are stiff and their gradient misleads), and in the C
-# reference the shoulders saturate in adduction before the palms hold the 15 kg box (they slide
-# up the faces), so the squeeze alone does not make the grip work
-GRIP_SAFETY = 0.0
+# squeeze = GRIP_SAFETY x what friction needs to hold the object's weight. On again (session 3):
+# with the palms targeted 2.5 cm inside the faces (core.draft.timeline.GRIP_PENETRATION_M) the PD
+# alone squeezed ~85 N per palm and the 15 kg box stayed on the surface; with 1.5 ~165 N and it
+# rose 0.2 m (C reference, 5 % BW; 2.5 gave no more, the shoulders saturate). Session 2 measured
+# on the old law/draft that three AdamW steps on the grasp window then raised J (4.97 -> 6.83)
+GRIP_SAFETY = 1.5
 RIDGE_FORCE = 1e-6  # per N² (forces are cheap)
 RIDGE_MOMENT = 1e-3  # per (N·m)²: foot/palm moments are penalised so forces carry the load
 QACC_SMOOTH_FRAMES = 2.0  # Gaussian σ (frames) on the draft's qacc: its stage blends have
