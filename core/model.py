@@ -33,6 +33,9 @@ PD_DAMPING_RATIO = 0.3  # kd >= 2 zeta sqrt(kp I_eff) (I_eff: larger of the two 
 # (measured: at 0.3 the velocity-tracking term kd·(q̂̇ − q̇) kicks the planted feet 7-12 cm at the
 # start of the nominal reach, at 0.1 only 3 cm; but at 0.1 three AdamW steps on the grasp window
 # did not lower J (7.70 -> 7.35 -> 7.70) where at 0.3 they do (8.89 -> 8.81 -> 8.25 -> 7.88))
+KNEE_DAMPING_RATIO = 0.1  # the knees only: at 0.3 (kd 184 N m s/rad) the damping torque at the
+# onset of the nominal squat (knee 0 -> 1.1 rad/s in two frames) slid both planted feet 7-12 cm
+# forward and the humanoid fell at the grasp; at 0.1 the feet stay within 2 cm (C reference)
 PD_KP_H_OVER_KD = 1.0  # ... and kd >= kp * timestep / 1.0: with kd integrated implicitly, the
 # explicit spring is then stable even for light joints (first-order limit kp * h / kd < 2)
 
@@ -140,9 +143,14 @@ def _pd_gains(m, qpos, torque_limit, timestep_s):
     """kp from strength; kd from the joint's effective inertia (see core.body.gains)."""
     joint_ids = [m.joint(n).id for n in HINGE_NAMES]
     inertia = joint_effective_inertia(m, qpos, joint_ids, m.body("pelvis").id)
-    return pd_gains(
+    kp, kd = pd_gains(
         torque_limit, inertia, timestep_s, PD_HOLD_RAD, PD_DAMPING_RATIO, PD_KP_H_OVER_KD
     )
+    _, kd_knee = pd_gains(
+        torque_limit, inertia, timestep_s, PD_HOLD_RAD, KNEE_DAMPING_RATIO, PD_KP_H_OVER_KD
+    )
+    knee = np.array([n.endswith("knee_flex") for n in HINGE_NAMES])
+    return kp, np.where(knee, kd_knee, kd)
 
 
 def _put_model(m: mujoco.MjModel) -> mjx.Model:
@@ -208,7 +216,12 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         "armature_kgm2": ARMATURE_KGM2,
         "ankle_armature_kgm2": ANKLE_ARMATURE_KGM2_PER_KG * mass_kg,
         "stand_lean_deg": round(float(np.degrees(lean_rad)), 3),
-        "pd": {"hold_rad": PD_HOLD_RAD, "zeta": PD_DAMPING_RATIO, "kp_h_over_kd": PD_KP_H_OVER_KD},
+        "pd": {
+            "hold_rad": PD_HOLD_RAD,
+            "zeta": PD_DAMPING_RATIO,
+            "zeta_knee": KNEE_DAMPING_RATIO,
+            "kp_h_over_kd": PD_KP_H_OVER_KD,
+        },
         "mjx_patches": ["closest_segment_point_plane_guard", "solver_fixed_scan"],
         "mujoco": mujoco.__version__,
     }

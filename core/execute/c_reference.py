@@ -34,6 +34,19 @@ class Gains:
         return cls(f(sa.kp), f(sa.kd), f(sa.torque_limit), f(sa.residual_limit), f(sa.root_kp),
                    f(sa.root_kd))  # fmt: skip
 
+    @classmethod
+    def from_sim(cls, sim) -> Gains:
+        """The same numbers straight from a SimModel (no MJX forward; as make_sim_arrays)."""
+        from core.execute.layout import ROOT_HOLD_M, ROOT_HOLD_RAD, ROOT_INERTIA_KGM2
+
+        f = lambda x: np.asarray(x, dtype=float)  # noqa: E731
+        bound = f(sim.residual_limit)
+        root_kp = np.concatenate([bound[:3] / ROOT_HOLD_M, bound[3:] / ROOT_HOLD_RAD])
+        inertia = np.array([sim.body_mass_kg] * 3 + [ROOT_INERTIA_KGM2] * 3)
+        root_kd = 2.0 * np.sqrt(root_kp * inertia)
+        return cls(f(sim.kp), f(sim.kd), f(sim.torque_limit), f(sim.residual_limit), root_kp,
+                   root_kd)  # fmt: skip
+
 
 def _quat_err_local(q: np.ndarray, q_hat: np.ndarray) -> np.ndarray:
     w = q[0] * q_hat[0] + q[1:] @ q_hat[1:]
