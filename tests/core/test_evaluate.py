@@ -138,3 +138,134 @@ def test_cell_spec_moves_mass_friction_and_platform(spec):
     assert math.isclose(float(sa.m.body_mass[sim.body_ids["object"]]), 22.0, rel_tol=1e-6)
     grip = np.asarray(sa.friction)[np.asarray(lay.grip_slots)]
     np.testing.assert_allclose(grip, 0.4, rtol=1e-6)
+
+
+# ---- the nets in the batched path == the single-execution runner ------------------------
+
+
+NET_WINDOW = ("grasp", 8)  # the shape test_execute_nets compiles for the single run (H 8, S 2)
+
+
+def _single_run(trial, method: str, window, draft_fn=None):
+    """The single-execution runner's path (core.execute.pipeline) on one trial's window:
+    compiled_for's functions, the runner's NetSetup, engine.optimise; metrics as eval scores."""
+    from core.evaluate.prep import draft_for, model_arrays
+    from core.execute.facts import rollout_facts
+    from core.execute.layout import make_draft_arrays
+    from core.execute.pipeline import _run_nets
+    from core.metrics import compute_metrics
+    from core.model import build
+    from core.runner import compiled_for
+
+    sim = build(trial.spec)
+    draft = draft_for(sim, window, draft_fn)
+    lay, sa = model_arrays(sim)
+    da = make_draft_arrays(sim, lay, draft)
+    ex = trial.spec.execution
+    fns = compiled_for(lay, int(da.qpos.shape[0]) - 1, ex.substeps, ex.dt_s, method)
+    d0 = fns.x0(sa, da.qpos[0], da.qvel[0])
+    out = _run_nets(method, fns, sim, lay, sa, da, d0, trial.spec, None, None)
+    frames, _, _, history, extra = out
+    frames = {k: np.asarray(v) for k, v in frames.items()}
+    facts = rollout_facts(sim, lay, draft, frames, tau=frames["tau"][1:],
+                          power_pos_w=frames["power_pos_w"][1:])  # fmt: skip
+    metrics, _ = compute_metrics(facts)
+    return metrics, [h["loss"] for h in history], extra
+
+
+def _single_runs_main(spec_json: str, cases: str, out: str, drafts: str) -> None:
+    """Entry of the fresh process that runs the single executions (one process holding both
+    the batched and the single net graph crashed inside XLA with SIGSEGV, 2026-12-17). It
+    executes the batch's own drafts (pickled): two drafts of one spec in two processes were not
+    bit-identical (the distilled priors' teacher keys differed), so re-drafting would compare
+    different teachers."""
+    import json
+    import pickle
+
+    from core.evaluate.trials import sample_trial
+    from core.spec import parse_spec
+
+    spec = parse_spec(json.loads(spec_json))
+    with open(drafts, "rb") as fh:
+        by_hash = pickle.load(fh)
+    rows = []
+    for method, trial, seed in json.loads(cases):
+        t = sample_trial(spec, trial, seed)
+        draft_fn = lambda sim: by_hash[sim.spec.content_hash()]  # noqa: E731
+        metrics, losses, extra = _single_run(t, method, NET_WINDOW, draft_fn)
+        rows.append({"metrics": metrics, "losses": losses, "cached": extra["prior"]["cached"]})
+    with open(out, "w") as fh:
+        json.dump(rows, fh, default=lambda x: x.item() if hasattr(x, "item") else str(x))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="2026-12-17 09:30 UTC: iteration 0 matches (J within 1e-5 relative, the same cached "
+    "prior), but the batched net step skipped its one update (skipped_updates 1: a gradient "
+    "entry non-finite in the vmapped graph, finite in the single one), so J after the update "
+    "differs (0.25611 vs 0.25499). Open bug in batched._net_step; see BENCHMARKS (eval).",
+)
+@pytest.mark.timeout(2400)
+def test_batched_net_methods_equal_the_single_runner(spec, tmp_path, monkeypatch):
+    """eval's exechoi and no-lagbiopn rows (2 trials in ONE batch, R = 1, the nets in the loop)
+    equal the single-execution runner on the same trial and seed (run in a fresh process): J
+    per iteration within 1e-4 relative, every phys/ metric within 1e-3 relative (+1e-4
+    absolute) and the same failure class. The ablation's switch acts inside the batch (λ_bio ≡ 0
+    vs > 0), both methods share one compiled step (one batched graph), and the single runs load
+    the priors the batch distilled (same teacher, same cache key)."""
+    import json
+    import os
+    import pickle
+
+    from core.draft import make_draft
+    from core.evaluate import batched
+    from core.evaluate.eval import run_eval
+
+    monkeypatch.setenv("EXECHOI_CACHE_DIR", str(tmp_path / "cache"))
+    spec1 = spec.with_execution(iterations=1)
+    methods = ["exechoi", "no-lagbiopn"]
+    drafts = {}
+
+    def draft_fn(sim):  # the full drafts, kept for the single runs
+        drafts[sim.spec.content_hash()] = make_draft(sim)
+        return drafts[sim.spec.content_hash()]
+
+    doc = run_eval(spec1, trials=2, seeds=1, methods=methods, window=NET_WINDOW,
+                   keep_arrays=True, draft_fn=draft_fn)  # fmt: skip
+    (tmp_path / "drafts.pkl").write_bytes(pickle.dumps(drafts))
+    recs = doc["records"]
+    for m in methods:
+        assert doc["settings"]["batch"][m]["nets"] is True
+        assert doc["settings"]["batch"][m]["batch_size"] == 2, doc["settings"]["batch"][m]
+    steps = [k for fb in batched._CACHE.values() for k in fb if isinstance(k, tuple)]
+    assert sum(1 for k in steps if k[0] == "net_step") == 1, "one compiled step for both"
+    lam = {m: [r["nets"]["lambda_bio_mean"] for r in recs[m]] for m in methods}
+    assert all(x > 0 for x in lam["exechoi"]) and all(x == 0 for x in lam["no-lagbiopn"]), lam
+    assert all(r["prior"]["cached"] for r in recs["no-lagbiopn"])  # distilled once per draft
+    cases = [(m, r["trial"], r["seed"]) for m in methods for r in recs[m]]
+    out = tmp_path / "single.json"
+    code = (
+        "import sys; from tests.core.test_evaluate import _single_runs_main as f; f(*sys.argv[1:5])"
+    )
+    args = [json.dumps(spec1.model_dump(mode="json")), json.dumps(cases), str(out)]
+    args.append(str(tmp_path / "drafts.pkl"))
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *args], env=dict(os.environ), capture_output=True, text=True
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    single = json.loads(out.read_text())
+    (tmp_path / "batched.json").write_text(
+        json.dumps(
+            {m: [{k: v for k, v in r.items() if k != "arrays"} for r in recs[m]] for m in methods},
+            default=str,
+        )
+    )  # fmt: skip  (for a failure's reader, beside single.json)
+    for (m, trial, seed), one in zip(cases, single, strict=True):
+        rec = next(r for r in recs[m] if (r["trial"], r["seed"]) == (trial, seed))
+        assert one["cached"], "the single run loads the batch's prior"
+        np.testing.assert_allclose(rec["losses"], one["losses"], rtol=1e-4, err_msg=m)
+        metrics = one["metrics"]
+        assert rec["phys/failure_class"] == metrics["phys/failure_class"], m
+        for k, v in metrics.items():
+            if isinstance(v, float) and math.isfinite(v):
+                assert math.isclose(rec[k], v, rel_tol=1e-3, abs_tol=1e-4), (m, k, rec[k], v)
