@@ -17,22 +17,11 @@ WINDOW = 24
 
 
 def _slice_draft(draft, k0: int, k1: int, **changes):
-    """Frames k0..k1 of a draft as a draft of its own (times restart at 0)."""
-    sl = slice(k0, k1 + 1)
-    dt = float(draft.t_s[1] - draft.t_s[0])
-    out = dataclasses.replace(
-        draft,
-        t_s=draft.t_s[sl] - draft.t_s[k0],
-        qpos=draft.qpos[sl].copy(),
-        qvel=draft.qvel[sl].copy(),
-        contacts=draft.contacts[sl],
-        gates=draft.gates[sl],
-        t_rel_pos=draft.t_rel_pos[sl],
-        t_rel_quat=draft.t_rel_quat[sl],
-        stage_bounds_s=np.array([0.0, (k1 - k0) * dt]),
-        events={},
-    )
-    return dataclasses.replace(out, **changes)
+    """Frames k0..k1 of a draft as a draft of its own, without its events (the metrics of these
+    windows must not depend on events such as lift onset that a window may cut)."""
+    from core.evaluate.prep import slice_draft
+
+    return dataclasses.replace(slice_draft(draft, k0, k1 - k0), events={}, **changes)
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +33,9 @@ def win(nominal_sim_draft):
     sim, draft = nominal_sim_draft
     assert draft.feasible, draft.reason
     palms_on = np.flatnonzero(draft.contacts[:, 2:].min(axis=1) > 0.5)
-    k0 = int(palms_on[0]) + 2  # palms just closed on the box, box still on the pick-up
+    # palms closing on the box, box on the pick-up (since session 3's grip squeeze the box
+    # leaves the surface within frames of the palms closing, so the window starts before)
+    k0 = int(palms_on[0]) - 4
     d = _slice_draft(draft, k0, k0 + WINDOW)
     ds = stand_data(sim)
     lay, sa = make_layout(sim, ds), make_sim_arrays(sim, ds)
@@ -90,36 +81,6 @@ def test_window_is_contact_rich_and_gradient_is_finite(win):
     assert np.isfinite(float(j)) and np.all(np.isfinite(np.asarray(per_term)))
     assert finite_share(g) == 1.0
     assert float(jnp.max(jnp.abs(g["tau_ff"]))) > 0.0
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="known mismatch, measured 2026-12-12 (float32, eps 1e-2): AD is 10-30x smaller than "
-    "FD (e.g. AD -0.28 vs FD 9.80, -0.31 vs -7.44) and the signs differ on some entries; FD "
-    "looks discontinuous (contact activation has no gradient in MJX; the 4-iteration solver "
-    "is not converged). Needs the float64 check. See the Module B report.",
-)
-def test_gradient_matches_central_differences(win):
-    # Entries (step k, actuator i) in limit units; ε = 1e-2 of the limit (J ≈ 1.4e3 has a
-    # float32 resolution of ~1e-4, so smaller ε only measures rounding). float32 throughout:
-    # agreement within 15 % of the entry (or 5 % of the largest checked entry) is required.
-    (_, _, _), g = _loss_grad(win)
-    g = np.asarray(g["tau_ff"])
-    names = win["sim"].hinge_names
-    entries = [(2, names.index("l_hip_flex")), (4, names.index("r_knee_flex")),
-               (8, names.index("lumbar_flex")), (12, names.index("l_elbow_flex"))]  # fmt: skip
-    eps = 1e-2
-    base = win["params"]["tau_ff"]
-    fd = []
-    for k, i in entries:
-        jp = _loss_grad(win, {"tau_ff": base.at[k, i].add(eps), "ctrl": None})[0][0]
-        jm = _loss_grad(win, {"tau_ff": base.at[k, i].add(-eps), "ctrl": None})[0][0]
-        fd.append((float(jp) - float(jm)) / (2 * eps))
-    ad = np.array([g[k, i] for k, i in entries])
-    fd = np.array(fd)
-    scale = np.abs(ad).max()
-    assert scale > 0
-    np.testing.assert_allclose(ad, fd, rtol=0.15, atol=0.05 * scale)
 
 
 def test_optimiser_reduces_the_objective(win):

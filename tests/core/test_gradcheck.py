@@ -1,0 +1,54 @@
+"""BPTT gradients through a contact-rich rollout match central finite differences (float64).
+
+Runs tests/core/gradcheck_case.py in a process of its own (jax_enable_x64 is process-global).
+
+Measured 2026-12-17, AD vs central FD of J in float64 (H = 6, S = 2):
+- window from 2 frames after both palms close, on the draft of 03bcf84 (palms on the faces):
+  at ε = 1e-6 every entry agrees to 2e-8 relative (l_hip_flex -0.2549353003 vs -0.2549352950,
+  r_knee_flex 0.7593353075 vs 0.7593353059); at ε = 1e-4 … 1e-2 FD jumps (l_hip_flex 6.1,
+  -30.6, 4.6; r_knee_flex 46.5 at 1e-3) while AD stays: J is piecewise smooth in τ̄_ff —
+  contact activation, the strength clip and the touching masks switch within 1e-4 of the
+  actuator limit. That is why session 1's float32 check at ε = 1e-2 (float32 J forbids a
+  smaller ε) disagreed 10–30×: it measured the kinks, not a wrong gradient.
+- this window (2 frames before the palms close, session 3's draft: palms targeted 2.5 cm inside
+  the faces, the box on the pick-up): FD is the same to 7 digits at ε = 1e-7, 1e-6 and 1e-5,
+  and AD agrees on three entries to 1e-7 but differs by 2.7e-4 relative on l_hip_flex
+  (-0.0620023 vs -0.0619857) and by 0.47 % on r_shoulder_flex (0.0090027 vs 0.0090453). The
+  loss's only stop-gradients are on boolean masks, so this small AD bias sits in the physics
+  (MJX collision/solver derivatives with deeply penetrating palm contacts) — open, see #5.
+Hence float64, ε = 1e-6, tolerance 1 % per entry or 1e-3 of the largest checked entry.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+CASE = Path(__file__).with_name("gradcheck_case.py")
+HORIZON, EPS = 6, 1e-6
+
+
+def test_gradient_matches_central_differences_in_float64():
+    root = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    r = subprocess.run(
+        [sys.executable, str(CASE), str(HORIZON), str(EPS)],
+        cwd=root, capture_output=True, text=True, timeout=1800, env=env,
+    )  # fmt: skip
+    assert r.returncode == 0, (r.stdout + r.stderr)[-4000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["dtype"] == "float64" and out["model_dtype"] == "float64", out
+    assert out["finite"]
+    assert out["support_dist_min_m"] < 0.002, out  # the box rests on the pick-up surface
+    assert max(out["touching_per_frame"]) > 0, out  # really through contacts
+    ad = np.array([row["ad"] for row in out["rows"]])
+    fd = np.array([row["fd"] for row in out["rows"]])
+    scale = np.abs(ad).max()
+    assert scale > 1e-3, out  # the checked entries move J
+    assert (np.abs(ad) > 1e-3).sum() >= 3, out
+    np.testing.assert_allclose(ad, fd, rtol=1e-2, atol=1e-3 * scale, err_msg=json.dumps(out))
