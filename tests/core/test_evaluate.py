@@ -8,6 +8,7 @@ palms close on the box, R = 2, batch 2), so each batched graph compiles once per
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -198,6 +199,11 @@ def _single_runs_main(spec_json: str, cases: str, out: str, drafts: str) -> None
         json.dump(rows, fh, default=lambda x: x.item() if hasattr(x, "item") else str(x))
 
 
+@pytest.mark.skipif(
+    os.environ.get("EXECHOI_BATCH_EQUIVALENCE") != "1",
+    reason="opt-in (EXECHOI_BATCH_EQUIVALENCE=1): 17.6 min in the clean-clone suite on the 2-core "
+    "machine (two cold net graphs, one in a subprocess) for a known failure (strict xfail below)",
+)
 @pytest.mark.xfail(
     strict=True,
     reason="2026-12-17 09:30 UTC: iteration 0 matches (J within 1e-5 relative, the same cached "
