@@ -38,9 +38,12 @@ def main() -> int:
 
     def progress(msg: dict) -> None:
         stamps.append((f"{msg['stage']}:{msg.get('iteration', 0)}", time.perf_counter() - t0))
+        t = stamps[-1][1]
         if msg["stage"] == "optimise":
-            share, t = msg["finite_grad_share"], stamps[-1][1]
+            share = msg["finite_grad_share"]
             print(f"  iter {msg['iteration']:3d} J={msg['loss']} finite={share:.4f} t={t:.1f}s")
+        elif not stamps[:-1] or stamps[-2][0] != stamps[-1][0]:
+            print(f"  stage {msg['stage']} starts at t={t:.1f}s", flush=True)
 
     res = runner.run(spec, args.method, progress=progress)
     total = time.perf_counter() - t0
@@ -58,6 +61,7 @@ def main() -> int:
         "iterations": args.iters,
         "total_s": round(total, 1),
         "build_draft_s": res.settings["timings_s"].get("build_draft_s"),
+        "stage_starts_s": {n: round(t, 1) for n, t in dict(reversed(stamps)).items()},
         "compile_plus_first_grad_s": round(first, 1),
         "s_per_iteration": round(per_iter, 3),
         "peak_rss_gib": round(peak_rss_gib, 2),
