@@ -228,7 +228,11 @@ class ExecutionSpec(_Strict):
     grad_clip: float = _f(1e-3, 100.0, "-", 1.0, "global-norm gradient clip")
     residual_bound_bw: float = _f(0.0, 1.0, "body weight", 0.05, "root residual bound")
     seed: int = Field(0, ge=0, le=2**31 - 1)
-    precision: Literal["float32", "mixed", "float64"] = "float32"
+    precision: Literal["float32", "mixed", "float64"] = Field(
+        "float32",
+        description="float32; mixed = PCRNN's and BSNN's MLPs in bfloat16 (physics, parameters"
+        " and optimiser float32); float64 = needs a worker started with JAX_ENABLE_X64=1",
+    )
     solver_iterations: int = Field(4, ge=1, le=50, description="Newton iterations [-]")
     ls_iterations: int = Field(8, ge=1, le=50, description="line-search iterations [-]")
     modules: ModuleSwitches = Field(default_factory=ModuleSwitches)

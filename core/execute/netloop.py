@@ -59,8 +59,11 @@ class NetState(NamedTuple):
     k: jax.Array  # () int32
 
 
-def net_config(dt_s: float, weights: LossWeights | None = None) -> NetConfig:
-    """Hyperparameters (static, hence spec-independent: one graph per model shape).
+def net_config(
+    dt_s: float, weights: LossWeights | None = None, precision: str = "float32"
+) -> NetConfig:
+    """Hyperparameters (static, hence spec-independent: one graph per model shape and
+    precision; `precision` "mixed" runs PCRNN's and BSNN's MLPs in bfloat16).
 
     BSNN's budget w_tot = Σ of the tuned constants (t..s of LossWeights), so no-bsnn and BSNN
     at init both give exactly those constants; torque/power scales normalise L_bio."""
@@ -74,6 +77,7 @@ def net_config(dt_s: float, weights: LossWeights | None = None) -> NetConfig:
         power_scale_w=100.0,
         potential_scale_j=50.0,
         inertia_scale=0.1,
+        net_dtype="bfloat16" if precision == "mixed" else "float32",
     )
 
 
@@ -193,7 +197,8 @@ def switches_for(method: str, modules: Any = None) -> Switches:
 
 def build_controller(sim: Any, lay: Layout, sa: Any, seed: int) -> Controller:
     """Fresh nets with every switch on (the method's switches are traced, see module doc)."""
-    cfg = net_config(sim.spec.execution.dt_s)
+    ex = sim.spec.execution
+    cfg = net_config(ex.dt_s, precision=ex.precision)
     lim = np.asarray(sa.torque_limit)
     return Controller.init(jax.random.PRNGKey(seed), net_dims(lay), cfg, torque_limit_nm=lim)
 

@@ -89,6 +89,20 @@ def _run_nets(method, fns, sim, lay, sa, da, d0, spec, progress, should_stop):
     return frames, None, None, res.history, extra
 
 
+def check_precision(requested: str) -> str:
+    """The physics dtype for spec.execution.precision; float64 needs JAX's x64 mode, which is
+    process-wide (a worker started with JAX_ENABLE_X64=1), so it is refused, not faked, here."""
+    import jax
+
+    x64 = bool(jax.config.read("jax_enable_x64"))
+    if requested == "float64" and not x64:
+        raise ValueError(
+            "execution.precision: 'float64' needs a worker started with JAX_ENABLE_X64=1 (this"
+            " process computes in float32); allowed here: 'float32', 'mixed'"
+        )
+    return "float64" if x64 else "float32"
+
+
 def execute(
     spec: Any,
     method: str,
@@ -105,6 +119,7 @@ def execute(
 
     if should_stop is not None and should_stop():
         raise Cancelled("stopped before drafting")
+    precision = check_precision(spec.execution.precision)
     timings: dict[str, float] = {}
     t = time.perf_counter()
     sim = build(spec)
@@ -143,6 +158,13 @@ def execute(
         "residual_bound_bw": spec.execution.residual_bound_bw,
         "seed": spec.execution.seed,
         "spec_hash": spec.content_hash(),
+        "precision": {
+            "requested": spec.execution.precision,
+            "physics": precision,
+            "nets": "bfloat16 (PCRNN, BSNN MLPs)"
+            if spec.execution.precision == "mixed" and method not in ("draft-only", "pd-only")
+            else precision,
+        },
         **dict(sim.settings),
         **extra,
         "timings_s": {k: round(v, 3) for k, v in timings.items()},

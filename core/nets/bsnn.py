@@ -9,7 +9,7 @@ import numpy as np
 from jax import Array
 
 from core.nets.config import OMEGA
-from core.nets.mlp import mlp
+from core.nets.mlp import mlp, run_mlp
 
 _LOG_FLOOR = 1e-6  # a constant weight of 0 starts the softmax at ≈ 1e-6 of the budget
 
@@ -49,9 +49,10 @@ class BSNN(eqx.Module):
         net = mlp(zt_dim, len(OMEGA), width, depth, key=key, zero_last=True, final_bias=bias)
         return cls(net, temperature, w_tot)
 
-    def __call__(self, z_tilde: Array) -> tuple[Array, Array]:
-        """(π (6,), w (6,)): π ≥ 0, Σπ = 1, Σw = w_tot."""
-        pi = jax.nn.softmax(self.net(z_tilde) / self.temperature)
+    def __call__(self, z_tilde: Array, net_dtype: str = "float32") -> tuple[Array, Array]:
+        """(π (6,), w (6,)): π ≥ 0, Σπ = 1, Σw = w_tot (the softmax in float32 whatever
+        `net_dtype` the MLP computes in)."""
+        pi = jax.nn.softmax(run_mlp(self.net, z_tilde, net_dtype) / self.temperature)
         return pi, self.w_tot * pi
 
 

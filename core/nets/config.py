@@ -12,6 +12,8 @@ import numpy as np
 # Objective terms of Table 1, in this order everywhere (BSNN outputs, constant weights).
 OMEGA: tuple[str, ...] = ("t", "c", "g", "p", "e", "s")
 
+NET_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
+
 METHODS: tuple[str, ...] = ("exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
 
 
@@ -131,6 +133,9 @@ class NetConfig:
     tau_scale_nm: float = 1.0  # torque errors in L_bio/L_dist divided by this
     power_scale_w: float = 1.0  # power differences δ_p divided by this
     train_prior_gate: bool = True  # the gate λ̃ is trained during execution; ψ (L, V) never
+    # mixed precision: the MLPs of PCRNN and BSNN compute in this dtype (parameters, the
+    # optimiser and everything around the MLPs stay float32; LiMN's memory and the prior too)
+    net_dtype: str = "float32"
 
     def __post_init__(self) -> None:
         _validate(self)
@@ -156,6 +161,7 @@ def _validate(c: NetConfig) -> None:
         v = getattr(c, name)
         _check(math.isfinite(v) and v >= 0, name, v, "[0, inf)")
     _check(0 < c.dt_s <= 1.0, "dt_s", c.dt_s, "(0, 1] s")
+    _check(c.net_dtype in NET_DTYPES, "net_dtype", c.net_dtype, f"one of {NET_DTYPES}")
     for name in ("width", "depth", "d_h"):
         _check(
             isinstance(getattr(c, name), int) and 1 <= getattr(c, name) <= 4096,

@@ -244,9 +244,10 @@ def step(
     h = _pick(f_limn, lambda: h, lambda: jnp.zeros_like(h))
     zt = augment(z, h)
     h_next = _pick(f_limn, lambda: ctrl.limn(h, z), lambda: h)
-    delta_tau, alpha_d = _pick(f_pcrnn, lambda: ctrl.pcrnn(zt), lambda: ctrl.pcrnn.off(z.dtype))
+    nd = c.net_dtype  # "bfloat16" = mixed precision (spec execution.precision: mixed)
+    delta_tau, alpha_d = _pick(f_pcrnn, lambda: ctrl.pcrnn(zt, nd), lambda: ctrl.pcrnn.off(z.dtype))
     pi, weights = _pick(
-        f_bsnn, lambda: ctrl.bsnn(zt), lambda: constant_schedule(c.const_weights, c.w_tot)
+        f_bsnn, lambda: ctrl.bsnn(zt, nd), lambda: constant_schedule(c.const_weights, c.w_tot)
     )
 
     def bio_on() -> BioTerms:

@@ -32,3 +32,18 @@ def mlp(
         bias = jnp.broadcast_to(jnp.asarray(final_bias, last.bias.dtype), last.bias.shape)
         net = eqx.tree_at(lambda m: m.layers[-1].bias, net, bias)
     return net
+
+
+def run_mlp(net: eqx.nn.MLP, x: Array, dtype: str = "float32") -> Array:
+    """net(x) with its matmuls and activations in `dtype` ("float32" or "bfloat16"): weights
+    and input are cast for the call (the float32 master weights are what the optimiser sees),
+    the last layer's bias is added in float32 and the result is float32, so a zero-initialised
+    last layer still outputs exactly its bias, and what follows (bounds, softmax, loss) is
+    float32. For the nets built by `mlp` (identity final activation)."""
+    if dtype == "float32":
+        return net(x)
+    dt = jnp.dtype(dtype)
+    low = jax.tree_util.tree_map(lambda a: a.astype(dt) if eqx.is_inexact_array(a) else a, net)
+    bias = net.layers[-1].bias
+    low = eqx.tree_at(lambda m: m.layers[-1].bias, low, jnp.zeros(bias.shape, dt))
+    return low(x.astype(dt)).astype(jnp.float32) + bias

@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from core.nets.mlp import mlp
+from core.nets.mlp import mlp, run_mlp
 
 
 class PCRNN(eqx.Module):
@@ -47,9 +47,10 @@ class PCRNN(eqx.Module):
         eps = jnp.broadcast_to(jnp.asarray(eps_tau, jnp.float32), (n_act,))
         return cls(net, eps, alpha_min, alpha_max, n_act)
 
-    def __call__(self, z_tilde: Array) -> tuple[Array, Array]:
-        """(Δτ (n_act,), α_d (n_act,)); |Δτ_i| ≤ ε_τ,i and α_min ≤ α_d ≤ α_max by construction."""
-        out = self.net(z_tilde)
+    def __call__(self, z_tilde: Array, net_dtype: str = "float32") -> tuple[Array, Array]:
+        """(Δτ (n_act,), α_d (n_act,)); |Δτ_i| ≤ ε_τ,i and α_min ≤ α_d ≤ α_max by construction
+        (the bounds are applied in float32 whatever `net_dtype` the MLP computes in)."""
+        out = run_mlp(self.net, z_tilde, net_dtype)
         raw_tau, raw_alpha = out[: self.n_act], out[self.n_act :]
         eps = jax.lax.stop_gradient(self.eps_tau).astype(out.dtype)
         delta_tau = eps * jnp.tanh(raw_tau)

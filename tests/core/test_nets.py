@@ -3,6 +3,7 @@ ablation switches and weight files (core.nets)."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 
@@ -489,6 +490,8 @@ def test_config_rejects_bad_values_naming_field():
         NetConfig(dt_s=0.05, tau_min_s=0.01)
     with pytest.raises(ValueError, match=r"config\.const_weights"):
         NetConfig(const_weights=(1.0, 2.0))
+    with pytest.raises(ValueError, match=r"config\.net_dtype"):
+        NetConfig(net_dtype="float16")
     with pytest.raises(ValueError, match="method"):
         Switches.for_method("no-everything")
     with pytest.raises(ValueError, match="torque_limit_nm"):
@@ -547,3 +550,51 @@ def test_adapter_humanoid_shapes_and_prior_context():
     np.testing.assert_allclose(dtau[:29], state1.last.delta_tau, atol=0)
     assert np.all(np.abs(dtau[:29]) <= 0.1 * limits) and float(jnp.max(jnp.abs(dtau))) > 0
     assert np.all(np.isfinite(state1.last.bio.tau_bio)) and state1.last.bio.tau_bio.shape == (29,)
+
+
+# ---- mixed precision (spec execution.precision: mixed -> NetConfig.net_dtype bfloat16) -------
+
+
+def _mixed(ctrl):
+    """The same parameters with PCRNN's and BSNN's MLPs computing in bfloat16."""
+    return dataclasses.replace(ctrl, config=ctrl.config.replace(net_dtype="bfloat16"))
+
+
+def test_mixed_precision_keeps_bounds_init_and_float32_outputs():
+    inputs = _inputs(11, DIMS, 3.0, (H,))
+    init_outs = _rollout(_mixed(_ctrl()), inputs)
+    # a zero last layer still gives exactly its float32 bias: Δτ = 0, α_d = 1, the constants
+    assert np.all(np.asarray(init_outs.delta_tau) == 0.0)
+    np.testing.assert_allclose(init_outs.pi, np.tile(np.array(CONST_W) / 10.0, (H, 1)), atol=1e-6)
+    f32, bf16 = _rollout(_ctrl(perturb=0.3), inputs), _rollout(_mixed(_ctrl(perturb=0.3)), inputs)
+    for name in ("delta_tau", "alpha_d", "pi", "weights"):
+        a, b = np.asarray(getattr(f32, name)), np.asarray(getattr(bf16, name))
+        assert b.dtype == np.float32, name
+        scale = np.max(np.abs(a))
+        # bfloat16 keeps 8 bits of mantissa: close to float32, but really computed in bf16
+        assert np.max(np.abs(a - b)) <= 0.03 * scale, name
+        assert np.max(np.abs(a - b)) > 0.0, name
+    big = _mixed(_ctrl(perturb=3.0))
+    zt = _normal(np.random.default_rng(12), (256, big.zt_dim), 1e4)
+    dtau, alpha = _vcall(lambda z: big.pcrnn(z, "bfloat16"), zt)
+    assert np.all(np.abs(dtau) <= 0.1 * np.asarray(LIMITS_NM))
+    assert np.all(alpha >= CFG.alpha_min) and np.all(alpha <= CFG.alpha_max)
+    pi_b, w = _vcall(lambda z: big.bsnn(z, "bfloat16"), zt)
+    assert np.all(pi_b >= 0)
+    np.testing.assert_allclose(np.sum(w, axis=1), CFG.w_tot, rtol=1e-5)
+
+
+def test_mixed_precision_gradients_are_float32_and_finite():
+    ctrl = _mixed(_ctrl(perturb=0.3))
+    params, static = eqx.partition(ctrl, trainable_filter(ctrl))
+    inputs = _inputs(13, DIMS, 1.0, (H,))
+
+    def loss(p):
+        outs = _rollout(eqx.combine(p, static), inputs)
+        return jnp.sum(outs.delta_tau**2) + jnp.sum(outs.alpha_d) + jnp.sum(outs.weights[:, 0])
+
+    g = jax.grad(loss)(params)
+    leaves = [x for x in jax.tree_util.tree_leaves(g) if eqx.is_array(x)]
+    assert leaves and all(x.dtype == jnp.float32 for x in leaves)
+    assert all(np.all(np.isfinite(np.asarray(x))) for x in leaves)
+    assert max(float(jnp.max(jnp.abs(x))) for x in leaves) > 0.0

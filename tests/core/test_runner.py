@@ -50,6 +50,7 @@ def test_draft_only_result_is_complete_and_json_safe(draft_only, nominal_spec, t
     for key in ("solref", "solimp", "dt_s", "substeps", "solver", "packages", "method"):
         assert key in s
     assert s["packages"]["mujoco-mjx"] == "3.17.0"
+    assert s["precision"] == {"requested": "float32", "physics": "float32", "nets": "float32"}
     doc = json.loads(json.dumps(res.to_json(), allow_nan=False))
     assert doc["metrics"]["phys/failure_class"] == m["phys/failure_class"]
     js, npz = res.save(tmp_path / "out")
@@ -74,6 +75,15 @@ def test_unknown_method_names_the_allowed_ones(nominal_spec):
 
     with pytest.raises(ValueError, match="method: must be one of draft-only, pd-only, exechoi"):
         runner.run(nominal_spec, "magic")
+
+
+def test_float64_without_x64_is_refused_naming_the_field(nominal_spec):
+    # x64 is process-wide in JAX: a float32 worker must refuse float64, not run it in float32
+    from core import runner
+
+    spec = nominal_spec.with_execution(precision="float64")
+    with pytest.raises(ValueError, match=r"execution\.precision: 'float64' needs .*JAX_ENABLE_X64"):
+        runner.run(spec, "pd-only")
 
 
 def test_should_stop_cancels(nominal_spec):
