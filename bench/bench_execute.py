@@ -26,13 +26,14 @@ def main() -> int:
     ap.add_argument("--spec", default=str(ROOT / "examples" / "lift_carry_place.yaml"))
     ap.add_argument("--iters", type=int, default=40)
     ap.add_argument("--method", default="exechoi")
+    ap.add_argument("--precision", default="float32", choices=("float32", "mixed"))
     ap.add_argument("--out", default="", help="optional directory for result.json/rollout.npz")
     args = ap.parse_args()
 
     from core import runner
     from core.spec import load_spec
 
-    spec = load_spec(args.spec).with_execution(iterations=args.iters)
+    spec = load_spec(args.spec).with_execution(iterations=args.iters, precision=args.precision)
     stamps: list[tuple[str, float]] = []
     t0 = time.perf_counter()
 
@@ -59,6 +60,7 @@ def main() -> int:
         "horizon": spec.execution.horizon,
         "substeps": spec.execution.substeps,
         "iterations": args.iters,
+        "precision": res.settings.get("precision"),
         "total_s": round(total, 1),
         "build_draft_s": res.settings["timings_s"].get("build_draft_s"),
         "stage_starts_s": {n: round(t, 1) for n, t in dict(reversed(stamps)).items()},
