@@ -3,10 +3,14 @@
 Drafts the spec once (pickled under /tmp, keyed by the draft code and spec), computes the
 inverse-dynamics feed-forward once (core.execute.init_ff, pickled likewise), runs
 core.execute.c_reference.rollout_c and prints per-phase facts: fall frame, box height over the
-pick-up, palm-to-face gaps, the COM against the planted soles, root residual (% BW),
-goal error and the success frame (object within 5 cm / 10 deg of the goal for 20 frames).
+pick-up, the box's tilt off the draft over the lift and the first frame a palm is > 1 cm off
+the box, palm-to-face gaps, the COM against the planted soles, root residual (% BW), goal error
+and the success frame (object within 5 cm / 10 deg of the goal for 20 frames). --grip prints
+the per-frame grip table (GripProbe), --mjx adds the product's MJX forward rollout of the same
+law scored by core.metrics, --elliptic is a what-if on the C model's friction cone.
 
-Usage: python bench/diag_execution.py [--spec SPEC] [--bound BW] [--no-ff] [--json OUT]
+Usage: python bench/diag_execution.py [--spec SPEC] [--bound BW] [--no-ff] [--json OUT] [--frames]
+       [--grip] [--mjx] [--elliptic IMPRATIO]
 """
 
 from __future__ import annotations
@@ -17,6 +21,8 @@ import json
 import pickle
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -43,7 +49,23 @@ def main() -> None:
     ap.add_argument("--bound", type=float, help="override execution.residual_bound_bw")
     ap.add_argument("--no-ff", action="store_true", help="τ_ff ≡ 0 (pd-only)")
     ap.add_argument("--json", type=Path)
-    ap.add_argument("--frames", action="store_true", help="print a per-10-frame table")
+    ap.add_argument("--frames", action="store_true", help="print a per-5-frame table")
+    ap.add_argument(
+        "--elliptic",
+        type=float,
+        metavar="IMPRATIO",
+        help="what-if: the C model with an elliptic friction cone and this impratio",
+    )
+    ap.add_argument(
+        "--mjx",
+        action="store_true",
+        help="also the MJX forward rollout of the same law (compiles the forward graph)",
+    )
+    ap.add_argument(
+        "--grip",
+        action="store_true",
+        help="per-frame grip table over the grasp-lift (palm contacts, box tilt)",
+    )
     a = ap.parse_args()
 
     import mujoco
@@ -90,14 +112,23 @@ def main() -> None:
     tau_ff = np.concatenate([np.clip(hinge, -tl, tl), np.clip(root, -rl, rl)], axis=1)
     if a.no_ff:
         tau_ff[:] = 0.0
+    if a.elliptic is not None:  # what-if only (the product's model is core/model.py)
+        m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        m.opt.impratio = a.elliptic
+    probe = GripProbe(sim, draft) if a.grip else None
     t0 = time.perf_counter()
     out = rollout_c(m, Gains.from_sim(sim), np.asarray(sim.hinge_qpos_adr),
                     np.asarray(draft.qpos, float), np.asarray(draft.qvel[0], float), tau_ff,
-                    spec.execution.substeps)  # fmt: skip
+                    spec.execution.substeps, on_frame=probe)  # fmt: skip
     c_s = time.perf_counter() - t0
+    if probe is not None:
+        for row in probe.table(out, tau_ff, tl):
+            print(row)
     rec = facts(sim, draft, out, com_and_support, goal_reached_frame, default_outcome_config())
     rec.update(draft_s=round(draft_s, 1), ff_s=round(ff_s, 1), c_rollout_s=round(c_s, 2),
                bound_bw=spec.execution.residual_bound_bw, ff=not a.no_ff)  # fmt: skip
+    if a.mjx:
+        rec["mjx"] = mjx_forward(sim, spec, draft, zero_ff=a.no_ff)
     if a.frames:
         for row in rec.pop("table"):
             print(row)
@@ -107,6 +138,183 @@ def main() -> None:
     if a.json:
         a.json.write_text(json.dumps(rec, indent=2))
     del mujoco
+
+
+def mjx_forward(sim, spec, draft, zero_ff: bool) -> dict:
+    """The product's compiled MJX forward rollout (ID feed-forward or τ_ff ≡ 0, no optimisation)
+    scored by core.metrics.compute_metrics, as core.execute.pipeline does for pd-only."""
+    from core.execute.engine import zero_params
+    from core.execute.facts import rollout_facts
+    from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
+    from core.metrics import compute_metrics
+    from core.runner import compiled_for
+
+    ex = spec.execution
+    ds = stand_data(sim)
+    lay, sa = make_layout(sim, ds), make_sim_arrays(sim, ds)
+    da = make_draft_arrays(sim, lay, draft)
+    h = da.qpos.shape[0] - 1
+    t0 = time.perf_counter()
+    fns = compiled_for(lay, h, ex.substeps, ex.dt_s, "pd-only")
+    params = zero_params(lay, h) if zero_ff else {"tau_ff": fns.init_ff(sa, da)[0], "ctrl": None}
+    frames = fns.forward(sa, params, da, fns.x0(sa, da.qpos[0], da.qvel[0]))
+    frames = {k: np.asarray(v) for k, v in frames.items()}
+    wall = time.perf_counter() - t0
+    f = rollout_facts(sim, lay, draft, frames, tau=frames["tau"][1:],
+                      power_pos_w=frames["power_pos_w"][1:])  # fmt: skip
+    metrics, _ = compute_metrics(f)
+    oa = sim.object_qpos_adr
+    q = frames["qpos"]
+    end = int(metrics["phys/end_frame"])
+    ev = dict(draft.events)
+    rel = ev["release"]
+    tilt = [np.degrees(quat_angle(q[k, oa + 3 : oa + 7], draft.qpos[k, oa + 3 : oa + 7]))
+            for k in range(ev["lift_onset"], min(end, 100) + 1)]  # fmt: skip
+    out = {k.split("/", 1)[1]: v for k, v in metrics.items()
+           if k.split("/", 1)[1] in ("failure_class", "end_frame", "success", "penetration_max_cm",
+                                     "slip_peak_cm_s", "work_kj")}  # fmt: skip
+    out.update(
+        box_lift_max_m=float(np.nanmax(q[: min(rel, end + 1), oa + 2] - q[0, oa + 2])),
+        box_tilt_max_deg_lift=float(np.nanmax(tilt)) if tilt else None,
+        pelvis_drop_max_m=float(np.nanmax(draft.qpos[: end + 1, 2] - q[: end + 1, 2])),
+        compile_and_run_s=round(wall, 1),
+    )
+    return out
+
+
+class GripProbe:
+    """Per frame (after each control step): the box's tilt from the draft (rotation vector, box
+    frame, deg) and height off it, per palm the contact count, summed normal force (N), force
+    centroid (box frame, m) and largest friction-cone use |f_t| / (mu f_n), the palms' net torque
+    on the box about its COM (world, N·m, forces only), the box's angular velocity (box frame)
+    and x acceleration from the palm forces, each palm's pitch in the world x-z plane against
+    the draft's and its normal's tilt off the face (deg), the wrist flex/dev torques executed and
+    fed forward (l, r), the arm joints' mean |PD| and |ff| (N·m) and which of them saturate."""
+
+    def __init__(self, sim, draft):
+        import mujoco
+
+        m = sim.mj_model
+        self.m, self.draft = m, draft
+        self.obj_g = m.geom("object_geom").id
+        self.obj_b = m.body("object").id
+        self.mass = float(m.body_mass[self.obj_b])
+        self.hands = [m.body(n).id for n in ("l_hand", "r_hand")]
+        self.oa = sim.object_qpos_adr
+        self.sites = [m.site(n).id for n in ("l_palm", "r_palm")]
+        self.od = sim.mj_model.jnt_dofadr[m.joint("object_root").id]
+        self.ev = dict(draft.events)
+        self.lo, self.hi = (
+            self.ev["lift_onset"] - 3,
+            min(self.ev["lift_onset"] + 50, len(draft.qpos)),
+        )
+        self.rows: dict[int, dict] = {}
+        self._f6 = np.zeros(6)
+        self._mj = mujoco
+
+    def __call__(self, k: int, d) -> None:
+        if not self.lo <= k < self.hi:
+            return
+        mj, m = self._mj, self.m
+        com = d.xpos[self.obj_b].copy()
+        rot = d.xmat[self.obj_b].reshape(3, 3)
+        rec = {"n": [0, 0], "fn": [0.0, 0.0], "c": [np.zeros(3), np.zeros(3)], "tau": np.zeros(3),
+               "fsum": np.zeros(3), "util": [0.0, 0.0]}  # fmt: skip
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g = (int(c.geom1), int(c.geom2))
+            bodies = [int(m.geom_bodyid[x]) for x in g]
+            if self.obj_g not in g or not set(bodies) & set(self.hands):
+                continue
+            side = self.hands.index(bodies[0] if bodies[0] in self.hands else bodies[1])
+            mj.mj_contactForce(m, d, i, self._f6)
+            frame = np.asarray(c.frame).reshape(3, 3)
+            f = frame.T @ self._f6[:3]  # on geom2
+            if g[1] != self.obj_g:
+                f = -f
+            mu = float(c.friction[0])
+            rec["util"][side] = max(
+                rec["util"][side],
+                float(np.linalg.norm(self._f6[1:3]) / max(mu * self._f6[0], 1e-9)),
+            )
+            rec["n"][side] += 1
+            rec["fn"][side] += float(self._f6[0])
+            rec["c"][side] = rec["c"][side] + self._f6[0] * (rot.T @ (c.pos - com))
+            rec["tau"] += np.cross(c.pos - com, f)
+            rec["fsum"] += f
+        for s in range(2):
+            rec["c"][s] = rec["c"][s] / max(rec["fn"][s], 1e-9)
+        q_hat = self.draft.qpos[k, self.oa + 3 : self.oa + 7]
+        q = d.qpos[self.oa + 3 : self.oa + 7]
+        err = np.zeros(3)
+        mj.mju_subQuat(err, np.asarray(q, float), np.asarray(q_hat, float))  # box frame
+        rec["tilt"] = err
+        # palm normals (site z) in the box frame: their tilt off the face normal (deg, about box x)
+        normals = [rot.T @ d.site_xmat[i].reshape(3, 3)[:, 2] for i in self.sites]
+        rec["ptilt"] = [float(np.degrees(np.arctan2(n[2], abs(n[1])))) for n in normals]
+        # palm roll about the grip axis: world pitch of each palm's fingers direction vs the draft
+        rec["proll"] = [self._pitch(d.site_xmat[i]) for i in self.sites]
+        rec["w"] = rot.T @ d.qvel[self.od + 3 : self.od + 6]
+        rec["dz"] = float(d.qpos[self.oa + 2] - self.draft.qpos[k, self.oa + 2])
+        self.rows[k] = rec
+
+    def _pitch(self, xmat) -> float:
+        """Angle (deg) of a palm site's y axis (along the hand) in the world x-z plane."""
+        y = np.asarray(xmat).reshape(3, 3)[:, 1]
+        return float(np.degrees(np.arctan2(y[2], y[0])))
+
+    def draft_pitch(self) -> np.ndarray:
+        import mujoco
+
+        d = mujoco.MjData(self.m)
+        out = np.zeros((len(self.draft.qpos), 2))
+        for k in range(self.lo, self.hi):
+            d.qpos[:] = self.draft.qpos[k]
+            mujoco.mj_kinematics(self.m, d)
+            out[k] = [self._pitch(d.site_xmat[i]) for i in self.sites]
+        return out
+
+    def table(self, out, tau_ff, limit) -> list[str]:
+        dp = self.draft_pitch()
+        rows = [
+            "frame tilt_deg(box xyz) |tilt| dz_draft | n_l n_r Fn_l Fn_r | centroid_l (box) "
+            "centroid_r (box) | tau_com (world) | w (box) | arm |PD| / |ff| / sat"
+        ]
+        arm = slice(5, 17)
+        tau = out["tau"][:, :29]
+        for k, r in sorted(self.rows.items()):
+            t = np.degrees(r["tilt"])
+            pd = tau[k - 1, arm] - tau_ff[k - 1, arm]
+            rows.append(
+                f"{k:4d} {t[0]:+6.1f} {t[1]:+6.1f} {t[2]:+6.1f} {np.linalg.norm(t):5.1f} "
+                f"{r['dz']:+.3f} | {r['n'][0]} {r['n'][1]} {r['fn'][0]:6.1f} {r['fn'][1]:6.1f} | "
+                + " ".join(f"{v:+.3f}" for v in r["c"][0])
+                + " "
+                + " ".join(f"{v:+.3f}" for v in r["c"][1])
+                + " | "
+                + " ".join(f"{v:+6.2f}" for v in r["tau"])
+                + " | "
+                + " ".join(f"{v:+5.2f}" for v in r["w"])
+                + f" | util {r['util'][0]:.2f} {r['util'][1]:.2f}"
+                + f" xacc {r['fsum'][0] / self.mass:+5.1f}"
+                + " | pitch-draft "
+                + " ".join(f"{r['proll'][i] - dp[k, i]:+5.1f}" for i in range(2))
+                + f" | ptilt {r['ptilt'][0]:+5.1f} {r['ptilt'][1]:+5.1f} wrist u "
+                + " ".join(f"{tau[k - 1, j]:+5.1f}" for j in (9, 10, 15, 16))
+                + " ff "
+                + " ".join(f"{tau_ff[k - 1, j]:+5.1f}" for j in (9, 10, 15, 16))
+                + f" | {np.abs(pd).mean():5.1f} {np.abs(tau_ff[k - 1, arm]).mean():5.1f} "
+                + "".join(
+                    "S" if abs(v) > 0.99 * lim else "."
+                    for v, lim in zip(tau[k - 1, arm], limit[arm], strict=True)
+                )
+            )
+        return rows
+
+
+def quat_angle(q, q_hat) -> float:
+    w = abs(float(np.dot(q, q_hat)) / (np.linalg.norm(q) * np.linalg.norm(q_hat)))
+    return 2.0 * float(np.arccos(min(w, 1.0)))
 
 
 def facts(sim, draft, out, com_and_support, goal_reached_frame, cfg) -> dict:
@@ -176,6 +384,17 @@ def facts(sim, draft, out, com_and_support, goal_reached_frame, cfg) -> dict:
              for k in range(0, len(qpos), 5)]  # fmt: skip
     lo, rel = ev["lift_onset"], ev["release"]
     e = max(end, 1)
+    # the box's rotation off the draft (deg) over the lift (lift_onset .. carry start) and the
+    # first frame after the palms closed where either palm is > 1 cm off the box
+    tilt = np.zeros(len(qpos))
+    for k in range(len(qpos)):
+        if np.isfinite(qpos[k]).all():
+            tilt[k] = np.degrees(
+                quat_angle(qpos[k, oa + 3 : oa + 7], draft.qpos[k, oa + 3 : oa + 7])
+            )
+    bounds = dict(zip(draft.stage_names, draft.stage_bounds_s, strict=False))
+    c0 = round(float(bounds["carry"]) / float(draft.t_s[1]))
+    off = np.nonzero(np.nanmax(gap[lo + 3 : rel], axis=1) > 0.01)[0]
     return {
         "events": {k: int(v) for k, v in ev.items()},
         "stage_frames": dict(
@@ -190,6 +409,11 @@ def facts(sim, draft, out, com_and_support, goal_reached_frame, cfg) -> dict:
         "fall_frame": fall_k,
         "box_lift_max_m_before_release": float(np.nanmax(lift[: min(rel, end + 1)])),
         "box_lift_at_frame": {str(k): float(lift[min(k, end)]) for k in (lo + 15, lo + 30, rel)},
+        "box_tilt_max_deg_lift": float(tilt[lo : max(min(c0, end) + 1, lo + 1)].max()),
+        "box_tilt_max_deg_lift_frame": int(
+            lo + np.argmax(tilt[lo : max(min(c0, end) + 1, lo + 1)])
+        ),
+        "palm_off_box_frame": int(lo + 3 + off[0]) if len(off) else None,
         "palm_gap_m_at_lift_onset": gap[min(lo, end)].round(4).tolist(),
         "palm_gap_max_m_grasp_window": float(np.nanmax(gap[lo : max(min(rel, end + 1), lo + 1)])),
         "feet_slip_max_m_handling": float(np.nanmax(foot[: min(rel, end) + 1])),

@@ -11,6 +11,7 @@ compile). Not differentiable.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -68,12 +69,14 @@ def rollout_c(
     tau_ff: np.ndarray,
     substeps: int,
     hinge_bounds: np.ndarray | None = None,
+    on_frame: Callable[[int, mujoco.MjData], None] | None = None,
 ) -> dict[str, np.ndarray]:
     """Execute H = len(tau_ff) control steps from draft frame 0 in MuJoCo C.
 
     Args:
       q_hat: (H+1, nq) draft poses; tau_ff: (H, nu) feed-forward in N·m / N (not units).
       hinge_bounds: (H, 2, 29) per-step muscle torque bounds (lo, hi); default ±strength.
+      on_frame: called as on_frame(k + 1, d) after control step k (diagnostics: contacts).
     Returns: qpos, qvel (H+1, ·), tau (H, nu) mean over substeps, root residual share."""
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = q_hat[0], qvel0
@@ -99,6 +102,8 @@ def rollout_c(
             mujoco.mj_step(m, d)
             taus[k] += np.concatenate([u, res]) / substeps
         qpos[k + 1], qvel[k + 1] = d.qpos, d.qvel
+        if on_frame is not None:
+            on_frame(k + 1, d)
         if not np.isfinite(d.qpos).all():
             qpos[k + 1 :], qvel[k + 1 :] = np.nan, np.nan
             break

@@ -46,3 +46,19 @@ def test_c_reference_respects_the_strength_limits(sim_small):
     sa = layout.make_sim_arrays(sim_small)
     assert (np.abs(out["tau"][:, :29]) <= np.asarray(sa.torque_limit) * (1 + 1e-6)).all()
     assert (np.abs(out["tau"][:, 29:]) <= np.asarray(sa.residual_limit) * (1 + 1e-6)).all()
+
+
+def test_on_frame_sees_each_control_step_state(sim_small):
+    from core.execute import layout
+    from core.execute.c_reference import Gains, rollout_c
+
+    sim, steps = sim_small, 5
+    seen: dict[int, np.ndarray] = {}
+    q = np.repeat(np.asarray(sim.qpos_stand, float)[None], steps + 1, 0)
+    out = rollout_c(sim.mj_model, Gains.from_sim_arrays(layout.make_sim_arrays(sim)),
+                    np.asarray(sim.hinge_qpos_adr), q, np.zeros(sim.mj_model.nv),
+                    np.zeros((steps, sim.mj_model.nu)), 2,
+                    on_frame=lambda k, d: seen.__setitem__(k, d.qpos.copy()))  # fmt: skip
+    assert sorted(seen) == list(range(1, steps + 1))
+    for k, qk in seen.items():
+        np.testing.assert_array_equal(qk, out["qpos"][k])
