@@ -20,7 +20,14 @@ from core.draft.plan import FOOT_LIFT_M, PALM_OPEN_M, Infeasible, TaskPlan
 SITE_TOL_M = 0.02  # a keyframe whose feet or palms miss by more is unreachable
 WITHDRAW_AHEAD_M = 0.10  # withdrawn palms: this far ahead of the sole centres
 HOLD_ROOT_TOL = np.array([0.01, 0.01, 0.01, 0.02, 0.02, 0.02])  # m, rad
-GRASP_NEAR_SHARE = 0.0  # palm centres this share of the half depth toward the worker
+# palm centres this share of the half depth toward the worker (negative: away from the worker).
+# The executed squeeze concentrates on the palm's proximal (wrist) edge, which lies on the
+# worker's side of the palm centre; the box then hangs from that edge like a pendulum and tilts
+# toward the equilibrium with its COM under it. -0.2 (3 cm away from the worker) puts the edge
+# over the COM. C reference, 5 % BW, with the open palms sliding onto it (_grasp): box tilt in
+# the lift 47 -> 25 deg, a palm off the box at frame 92 -> 100, box lift 0.22 -> 0.28 m, fall
+# 137 -> 148 (BENCHMARKS.md "Execution physics (session 4)")
+GRASP_NEAR_SHARE = -0.2
 PALMS = ("l_palm", "r_palm")
 
 
@@ -55,14 +62,14 @@ def stand_local(sim) -> np.ndarray:
 def grasp_faces(tp: TaskPlan) -> tuple[np.ndarray, np.ndarray]:
     """Palm contact points on the box (box frame) for (left, right) palms: on the two faces on
     the worker's left and right at the pick-up stance, mid-height, GRASP_NEAR_SHARE of the
-    half depth toward the worker; and the faces' box axis."""
+    half depth toward the worker (negative: away from it); and the faces' box axis."""
     box_rot = quat_rot(tp.box_quat)
     left = box_rot.T @ (rz(float(tp.pick_frame[2])) @ np.array([0.0, 1.0, 0.0]))
     a = int(np.argmax(np.abs(left)))
     face = np.zeros((2, 3))
     face[0, a] = np.sign(left[a]) * tp.box_half[a]
     face[1, a] = -face[0, a]
-    # grip nearer the worker's edge of the side faces (shorter reach over the surface)
+    # along the faces: GRASP_NEAR_SHARE > 0 nearer the worker's edge, < 0 farther from it
     back = box_rot.T @ (rz(float(tp.pick_frame[2])) @ np.array([-1.0, 0.0, 0.0]))
     b = int(np.argmax(np.abs(back)))
     face[:, b] = np.sign(back[b]) * GRASP_NEAR_SHARE * tp.box_half[b]
@@ -132,7 +139,13 @@ def _grasp(r: _Runner, stand: np.ndarray, prior: dict) -> tuple[np.ndarray, dict
     sp, sr = _sites(sim, world_qpos(sim, tp.pick_frame, x, sim.qpos_stand))
     rel_pos = (sp - tp.box0) @ rot0  # palm-in-box poses, snapped onto the faces
     rel_pos[:, int(axis)] = face[:, int(axis)]
-    return x, {"rel_pos": rel_pos, "rel_rot": np.einsum("ji,pjk->pik", rot0, sr)}
+    # the open palms (pre-grasp) sit unshifted along the faces and slide to the shifted grip
+    # while closing: the shifted open pose is farther than the straight arm reaches, and the
+    # per-frame correction then snapped the elbows onto their limit (a velocity step)
+    shift = face.copy()
+    shift[:, int(axis)] = 0.0
+    return x, {"rel_pos": rel_pos, "rel_rot": np.einsum("ji,pjk->pik", rot0, sr),
+               "open_shift": -shift}  # fmt: skip
 
 
 def _retreat(r: _Runner, palms_open: tuple, rot1: np.ndarray, x: np.ndarray) -> dict:
@@ -168,8 +181,9 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
     def palms(box_pos, box_rot, open_m=0.0):
         return _palm_targets(box_pos, box_rot, grasp["rel_pos"], grasp["rel_rot"], open_m)
 
-    r.run("pregrasp", pick, tp.box0, rot0, palms(tp.box0, rot0, PALM_OPEN_M), True, 0.0,
-          lift_prior, x, hold_root=True)  # fmt: skip
+    pre_pos, pre_rot = palms(tp.box0, rot0, PALM_OPEN_M)
+    pre = (pre_pos + grasp["open_shift"] @ rot0.T, pre_rot)
+    r.run("pregrasp", pick, tp.box0, rot0, pre, True, 0.0, lift_prior, x, hold_root=True)
     lift_box = tp.box0 + np.array([0, 0, 0.05])
     x = r.run("lift", pick, lift_box, rot0, palms(lift_box, rot0), True, mass, lift_prior, x)
     carry_box = pick_carry_box(tp)

@@ -121,6 +121,10 @@ def _palm_path(t, sp: StagePlan, box, box_quat, grasp, t_grasp: float, free_palm
     squeeze = GRIP_PENETRATION_M * (1.0 - close) * (1.0 - open_)
     offset = squeeze - PALM_OPEN_M * (close + open_)
     palm_pos = palm_pos + offset[:, None, None] * palm_rot[:, :, :, 2]
+    # closing palms slide from the unshifted open pose onto the grip (solve_keys._grasp)
+    shift = np.einsum("kij,pj->kpi", box_rot, grasp.get("open_shift", np.zeros((2, 3))))
+    pre = t < t_grasp
+    palm_pos[pre] = palm_pos[pre] + close[pre, None, None] * shift[pre]
     a, b = sp.span("retreat")
     kt = np.array([r1, a + RETREAT_SHARES[0] * (b - a), a + RETREAT_SHARES[1] * (b - a)])
     end = int(np.searchsorted(t, r1, side="right"))
