@@ -119,3 +119,49 @@ def test_resting_box_gradient_is_nan_without_the_guard(box_model):
     finally:
         collision_convex._closest_segment_point_plane = mjx_patches.closest_segment_point_plane
     assert not np.isfinite(g).all()
+
+
+def test_vmapped_solver_gradient_with_an_early_converged_element_is_per_element(box_model):
+    """Batched BPTT (core.evaluate.batched) vmaps the patched solver. Under vmap the scan's
+    lax.cond becomes a select, so the Newton body also runs on elements that have converged;
+    JAX gates the cond's operands (select(pred, x, stop_gradient(x)), jax#1052), so that body's
+    derivatives must not reach the gradient. Batch: a box resting on the table (contact: the
+    solver iterates) and the same box 0.3 m higher (contact-free: converged before the first
+    iteration, so its unbatched scan never runs the body, the vmapped one runs it 4 times)."""
+    mx = mjx.put_model(box_model)
+    q = np.stack([box_model.qpos0, box_model.qpos0]).astype(np.float32)
+    q[1, 2] += 0.3
+    d0 = mjx.make_data(mx)
+    ds = jax.jit(jax.vmap(lambda qp: mjx.forward(mx, d0.replace(qpos=qp))))(jnp.asarray(q))
+
+    def initial_gradient(d):  # the scan's stopping test before iteration 1 (mjx_patches.solve)
+        warm = solver.Context.create(mx, d.replace(qacc=d.qacc_warmstart), grad=False)
+        smth = solver.Context.create(mx, d.replace(qacc=d.qacc_smooth), grad=False)
+        qacc = jnp.where(warm.cost < smth.cost, d.qacc_warmstart, d.qacc_smooth)
+        ctx = solver.Context.create(mx, d.replace(qacc=qacc))
+        return solver._rescale(mx, d, solver.math.norm(ctx.grad))
+
+    g0 = np.asarray(jax.vmap(initial_gradient)(ds))
+    tol = box_model.opt.tolerance
+    assert g0[0] >= tol > g0[1], g0  # the resting box iterates, the falling one is converged
+
+    def loss(x, d):
+        out = solver.solve(mx, d.replace(qfrc_smooth=x))
+        return jnp.dot(out.qacc, jnp.arange(1.0, 7.0)) + jnp.sum(out._impl.efc_force)
+
+    batched = np.asarray(jax.jit(jax.vmap(jax.grad(loss)))(ds.qfrc_smooth, ds))
+    one = jax.jit(jax.grad(loss))
+    lane = lambda t, i: jax.tree.map(lambda a: a[i], t)  # noqa: E731
+    each = np.stack([np.asarray(one(*lane((ds.qfrc_smooth, ds), i))) for i in range(2)])
+    assert np.isfinite(each).all() and np.abs(each[0]).max() > 0
+    assert np.isfinite(batched).all()
+    np.testing.assert_allclose(batched, each, rtol=1e-5, atol=1e-7)
+
+    # the mechanism on its own: a body whose derivative is infinite at the converged state
+    # (sqrt at 0) runs there only under vmap; the gated select keeps it out of the gradient
+    def f(x):
+        return solver._while_loop_scan(lambda v: v > 1.5, lambda v: jnp.sqrt(v - 1.0), x, 3)
+
+    xs = jnp.array([5.0, 1.0])
+    np.testing.assert_allclose(jax.vmap(jax.grad(f))(xs), [jax.grad(f)(x) for x in xs])
+    np.testing.assert_allclose(jax.vmap(jax.grad(f))(xs), [0.125, 1.0])
