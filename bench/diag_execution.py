@@ -169,11 +169,20 @@ def mjx_forward(sim, spec, draft, zero_ff: bool) -> dict:
     ev = dict(draft.events)
     rel = ev["release"]
     tilt = [np.degrees(quat_angle(q[k, oa + 3 : oa + 7], draft.qpos[k, oa + 3 : oa + 7]))
-            for k in range(ev["lift_onset"], min(end, 100) + 1)]  # fmt: skip
+            for k in range(ev["lift_onset"], 101)]  # fmt: skip
     out = {k.split("/", 1)[1]: v for k, v in metrics.items()
            if k.split("/", 1)[1] in ("failure_class", "end_frame", "success", "penetration_max_cm",
                                      "slip_peak_cm_s", "work_kj")}  # fmt: skip
+    # past the first failure too (the classification stops there): the box's first frame 10 cm
+    # under its start and the deepest palm/box penetration, over the whole rollout
+    lift = q[:, oa + 2] - q[0, oa + 2]
+    drop = np.nonzero(lift[ev["lift_onset"] :] < -0.10)[0]
+    pen = np.asarray(f.contact_dist_m)
+    pen_k = -np.nanmin(pen.reshape(len(pen), -1), axis=1) if pen.size else np.zeros(len(q))
     out.update(
+        box_lift_max_m_whole=float(np.nanmax(lift[:rel])),
+        box_below_start_10cm_frame=int(ev["lift_onset"] + drop[0]) if len(drop) else None,
+        penetration_over_3cm_frames=[int(k) for k in np.nonzero(pen_k > 0.03)[0][:5]],
         box_lift_max_m=float(np.nanmax(q[: min(rel, end + 1), oa + 2] - q[0, oa + 2])),
         box_tilt_max_deg_lift=float(np.nanmax(tilt)) if tilt else None,
         pelvis_drop_max_m=float(np.nanmax(draft.qpos[: end + 1, 2] - q[: end + 1, 2])),
@@ -415,6 +424,8 @@ def facts(sim, draft, out, com_and_support, goal_reached_frame, cfg) -> dict:
         ),
         "palm_off_box_frame": int(lo + 3 + off[0]) if len(off) else None,
         "palm_gap_m_at_lift_onset": gap[min(lo, end)].round(4).tolist(),
+        "palm_penetration_max_cm": float(-100 * np.nanmin(gap[: end + 1])),
+        "palm_penetration_max_cm_frame": int(np.nanargmin(gap[: end + 1]) // 2),
         "palm_gap_max_m_grasp_window": float(np.nanmax(gap[lo : max(min(rel, end + 1), lo + 1)])),
         "feet_slip_max_m_handling": float(np.nanmax(foot[: min(rel, end) + 1])),
         "com_margin_min_m_exec_handling": float(np.nanmin(com_m[: min(rel, end) + 1])),

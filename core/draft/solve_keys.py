@@ -21,13 +21,12 @@ SITE_TOL_M = 0.02  # a keyframe whose feet or palms miss by more is unreachable
 WITHDRAW_AHEAD_M = 0.10  # withdrawn palms: this far ahead of the sole centres
 HOLD_ROOT_TOL = np.array([0.01, 0.01, 0.01, 0.02, 0.02, 0.02])  # m, rad
 # palm centres this share of the half depth toward the worker (negative: away from the worker).
-# The executed squeeze concentrates on the palm's proximal (wrist) edge, which lies on the
-# worker's side of the palm centre; the box then hangs from that edge like a pendulum and tilts
-# toward the equilibrium with its COM under it. -0.2 (3 cm away from the worker) puts the edge
-# over the COM. C reference, 5 % BW, with the open palms sliding onto it (_grasp): box tilt in
-# the lift 47 -> 25 deg, a palm off the box at frame 92 -> 100, box lift 0.22 -> 0.28 m, fall
-# 137 -> 148 (BENCHMARKS.md "Execution physics (session 4)")
-GRASP_NEAR_SHARE = -0.2
+# Session 4 measured -0.2 (3 cm away: the executed squeeze sits on the palms' wrist edge, on the
+# worker's side of the palm centre, and the box hangs from it like a pendulum): in MuJoCo C the
+# box tilted 25 instead of 47 deg and the fall came at frame 148 instead of 137, but the MJX
+# forward rollout failed at frame 60 (a contact 4.0 cm deep > 3 cm as the palms close) and
+# tilted the box more; not kept (BENCHMARKS.md "Execution physics (session 4)")
+GRASP_NEAR_SHARE = 0.0
 PALMS = ("l_palm", "r_palm")
 
 

@@ -140,12 +140,10 @@ def test_contact_schedule_consistent_with_motion(nominal):
     # Measured 2026-12-17: with the COM-over-support pass on (core.draft.balance.ITERS) the
     # shifted pelvis leaves the squatting arms at their reach at the grasp and the palms slide
     # up to 3.3 cm along the faces in the first 0.5 s of the hold (1.7 cm after); the squeeze
-    # axis (palm normal, T_rel z) stays within 4 mm. Session 4: with the grip 3 cm farther from
-    # the worker (core.draft.solve_keys.GRASP_NEAR_SHARE -0.2) the first 0.5 s slide 3.2 cm as
-    # before and the reaching arms drift another 1.1 cm in the carry/place: 4.3 cm in all
+    # axis (palm normal, T_rel z) stays within 4 mm
     rel = d.t_rel_pos[on, 2]
     assert np.ptp(rel[:, 2]) < 0.01
-    assert np.ptp(rel, axis=0).max() < 0.05
+    assert np.ptp(rel, axis=0).max() < 0.04
 
 
 def _palm_height_at_placement(sim, d):
