@@ -11,6 +11,11 @@ upstream source it replaces, and refuses loudly when either has changed.
 2. `solver.solve` runs Newton/CG in `jax.lax.while_loop` when opt.iterations > 1, which is not
    reverse-differentiable (mujoco #2259). The patch runs the same body/cond under MJX's own
    fixed-length `solver._while_loop_scan` (no-ops once converged), which jax.grad can handle.
+   Under vmap (core.evaluate.batched) its lax.cond becomes a select and the body also runs on
+   converged elements; JAX gates the cond's operands (select(pred, x, stop_gradient(x)),
+   jax#1052), so that body's derivatives never reach the gradient (tested). Do not replace
+   the cond by a where-masked update: that runs the body's derivatives on converged states
+   unbatched too (NaN where the body is singular there, e.g. a sqrt at 0).
 """
 
 from __future__ import annotations
