@@ -47,6 +47,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", default=str(ROOT / "examples" / "lift_carry_place.yaml"))
     ap.add_argument("--bound", type=float, help="override execution.residual_bound_bw")
+    ap.add_argument("--mass", type=float, help="what-if: override object.mass_kg")
     ap.add_argument("--no-ff", action="store_true", help="τ_ff ≡ 0 (pd-only)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--frames", action="store_true", help="print a per-5-frame table")
@@ -83,9 +84,15 @@ def main() -> None:
     if a.bound is not None:
         ex = spec.execution.model_copy(update={"residual_bound_bw": a.bound})
         spec = spec.model_copy(update={"execution": ex})
+    if a.mass is not None:
+        spec = spec.model_copy(
+            update={"object": spec.object.model_copy(update={"mass_kg": a.mass})}
+        )
     sim = build(spec)
     m = sim.mj_model
     key = hashlib.sha1(Path(a.spec).read_bytes()).hexdigest()[:8]
+    if a.mass is not None:
+        key += f"_m{a.mass:g}"
     dkey = f"{key}_{_code_hash('core/draft', 'core/body', 'core/scene')}"
     t0 = time.perf_counter()
     draft = _cached(Path(f"/tmp/exechoi_draft_{dkey}.pkl"), lambda: make_draft(sim))
