@@ -16,6 +16,7 @@ Usage: python bench/diag_execution.py [--spec SPEC] [--bound BW] [--no-ff] [--js
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import pickle
@@ -48,6 +49,12 @@ def main() -> None:
     ap.add_argument("--spec", default=str(ROOT / "examples" / "lift_carry_place.yaml"))
     ap.add_argument("--bound", type=float, help="override execution.residual_bound_bw")
     ap.add_argument("--mass", type=float, help="what-if: override object.mass_kg")
+    ap.add_argument(
+        "--wrist-kp",
+        type=float,
+        metavar="SCALE",
+        help="what-if: the C law with the wrists' kp (and kd) scaled by SCALE",
+    )
     ap.add_argument("--no-ff", action="store_true", help="τ_ff ≡ 0 (pd-only)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--frames", action="store_true", help="print a per-5-frame table")
@@ -122,9 +129,14 @@ def main() -> None:
     if a.elliptic is not None:  # what-if only (the product's model is core/model.py)
         m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
         m.opt.impratio = a.elliptic
+    gains = Gains.from_sim(sim)
+    if a.wrist_kp is not None:  # what-if only: the product's gains are core/body/gains.py
+        w = np.array(["wrist" in n for n in sim.hinge_names])
+        gains = dataclasses.replace(gains, kp=np.where(w, gains.kp * a.wrist_kp, gains.kp),
+                                    kd=np.where(w, gains.kd * a.wrist_kp, gains.kd))  # fmt: skip
     probe = GripProbe(sim, draft) if a.grip else None
     t0 = time.perf_counter()
-    out = rollout_c(m, Gains.from_sim(sim), np.asarray(sim.hinge_qpos_adr),
+    out = rollout_c(m, gains, np.asarray(sim.hinge_qpos_adr),
                     np.asarray(draft.qpos, float), np.asarray(draft.qvel[0], float), tau_ff,
                     spec.execution.substeps, on_frame=probe)  # fmt: skip
     c_s = time.perf_counter() - t0
