@@ -99,6 +99,43 @@ def _batched(lay, horizon, substeps, dt_s, method, ex, size, mesh) -> dict[str, 
     return out
 
 
+def _per_trial(flag: jax.Array, x: jax.Array) -> jax.Array:
+    """A (B,) flag broadcast against a leaf with a leading batch axis."""
+    return flag.reshape((-1,) + (1,) * (x.ndim - 1))
+
+
+def _finite_share(g: Any) -> tuple[jax.Array, jax.Array]:
+    """Per trial: (all entries of every gradient leaf finite, their finite share). The test is
+    on the integer count: XLA turns `count / total` into `count * (1 / total)`, and with the
+    rounded reciprocal an all-finite share is 0.99999994 for some totals (60105, the H = 8
+    net graph: every update was skipped, 2026-12-17), so the share is exactly 1.0 when all are."""
+    leaves = jax.tree.leaves(g)
+    n_fin = sum(jnp.sum(jnp.isfinite(x).reshape(x.shape[0], -1), axis=1) for x in leaves)
+    total = sum(int(np.prod(x.shape[1:])) for x in leaves)
+    all_finite = n_fin == total
+    return all_finite, jnp.where(all_finite, 1.0, n_fin / total)
+
+
+def _update_or_skip(opt, g, state, params, j, last, mask=None) -> tuple[Any, Any, jax.Array]:
+    """One optimiser step per trial, kept only where the gradient is all finite, J is finite
+    and this is not the final evaluation (engine.optimise's rule); `mask` (per-leaf booleans):
+    a frozen leaf's update is exactly 0 (set_to_zero). Returns (params, state, share)."""
+    import optax
+
+    all_finite, share = _finite_share(g)
+    ok = all_finite & jnp.isfinite(j) & jnp.logical_not(last)
+    upd, new_state = jax.vmap(opt.update)(g, state, params)
+    if mask is not None:
+        zero = lambda u, m: jnp.where(_per_trial(m, u), u, jnp.zeros_like(u))  # noqa: E731
+        upd = jax.tree.map(zero, upd, mask)
+    new_params = optax.apply_updates(params, upd)
+
+    def pick(new, old):
+        return jnp.where(_per_trial(ok, new), new, old)
+
+    return jax.tree.map(pick, new_params, params), jax.tree.map(pick, new_state, state), share
+
+
 def _bptt_fns(fns: Any, ex: Any) -> dict[str, Callable]:
     """One jitted BPTT iteration over the batch: loss, gradient, clip → AdamW, per-trial skip
     of non-finite updates (the same rule as core.execute.engine.optimise)."""
@@ -109,18 +146,7 @@ def _bptt_fns(fns: Any, ex: Any) -> dict[str, Callable]:
 
     def step(sa, params, da, d0, w, state, last):
         (j, _, fr), g = vg(sa, params, da, d0, w)
-        leaves = jax.tree.leaves(g)
-        n_fin = sum(jnp.sum(jnp.isfinite(x).reshape(x.shape[0], -1), axis=1) for x in leaves)
-        share = n_fin / sum(int(np.prod(x.shape[1:])) for x in leaves)
-        ok = (share >= 1.0) & jnp.isfinite(j) & jnp.logical_not(last)
-        upd, new_state = jax.vmap(opt.update)(g, state, params)
-        new_params = optax.apply_updates(params, upd)
-
-        def pick(new, old):
-            return jnp.where(ok.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
-
-        params = jax.tree.map(pick, new_params, params)
-        state = jax.tree.map(pick, new_state, state)
+        params, state, share = _update_or_skip(opt, g, state, params, j, last)
         return params, state, j, share, fr
 
     return {"opt_init": jax.jit(jax.vmap(opt.init)), "step": jax.jit(step)}
@@ -142,23 +168,7 @@ def _net_step(fns: Any, ex: Any, static: Any) -> Callable:
 
     def step(sa, params, da, d0, w, dyn, mask, state, last):
         (j, _, fr), g = vg(sa, params, da, d0, w, dyn)
-        leaves = jax.tree.leaves(g)
-        n_fin = sum(jnp.sum(jnp.isfinite(x).reshape(x.shape[0], -1), axis=1) for x in leaves)
-        share = n_fin / sum(int(np.prod(x.shape[1:])) for x in leaves)
-        ok = (share >= 1.0) & jnp.isfinite(j) & jnp.logical_not(last)
-        upd, new_state = jax.vmap(opt.update)(g, state, params)
-
-        def keep(u, m):  # a frozen leaf's update is exactly 0 (set_to_zero)
-            return jnp.where(m.reshape((-1,) + (1,) * (u.ndim - 1)), u, jnp.zeros_like(u))
-
-        upd = jax.tree.map(keep, upd, mask)
-        new_params = optax.apply_updates(params, upd)
-
-        def pick(new, old):
-            return jnp.where(ok.reshape((-1,) + (1,) * (new.ndim - 1)), new, old)
-
-        params = jax.tree.map(pick, new_params, params)
-        state = jax.tree.map(pick, new_state, state)
+        params, state, share = _update_or_skip(opt, g, state, params, j, last, mask)
         return params, state, j, share, fr
 
     return jax.jit(step)

@@ -141,6 +141,35 @@ def test_cell_spec_moves_mass_friction_and_platform(spec):
     np.testing.assert_allclose(grip, 0.4, rtol=1e-6)
 
 
+def test_batched_step_accepts_an_all_finite_gradient_of_any_size():
+    """The per-trial finite test of the batched steps (batched._update_or_skip) inside jit: with
+    `share >= 1.0` on count / total, XLA's count * (1 / total) gave 0.99999994 for 60105 entries
+    (the H = 8 net graph) and every update was skipped. 2 trials, 60105 entries, one NaN in
+    trial 1: trial 0 updates (share exactly 1.0), trial 1 keeps its parameters and state."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from core.evaluate import batched
+
+    opt = optax.adamw(1e-2)
+    params = {"a": jnp.ones((2, 60000)), "b": jnp.ones((2, 105))}
+    g = {"a": jnp.ones((2, 60000)).at[1, 7].set(jnp.nan), "b": jnp.ones((2, 105))}
+    state = jax.vmap(opt.init)(params)
+
+    @jax.jit
+    def step(g, state, params):
+        return batched._update_or_skip(opt, g, state, params, jnp.ones(2), jnp.asarray(False))
+
+    new, new_state, share = step(g, state, params)
+    assert float(share[0]) == 1.0 and 0.9999 < float(share[1]) < 1.0
+    assert (np.asarray(new["a"][0]) < 1.0).all() and (np.asarray(new["b"][0]) < 1.0).all()
+    np.testing.assert_array_equal(new["a"][1], params["a"][1])
+    for x, y in zip(jax.tree.leaves(new_state), jax.tree.leaves(state), strict=True):
+        if x.ndim:
+            np.testing.assert_array_equal(x[1], y[1])
+
+
 # ---- the nets in the batched path == the single-execution runner ------------------------
 
 
@@ -201,15 +230,8 @@ def _single_runs_main(spec_json: str, cases: str, out: str, drafts: str) -> None
 
 @pytest.mark.skipif(
     os.environ.get("EXECHOI_BATCH_EQUIVALENCE") != "1",
-    reason="opt-in (EXECHOI_BATCH_EQUIVALENCE=1): 17.6 min in the clean-clone suite on the 2-core "
-    "machine (two cold net graphs, one in a subprocess) for a known failure (strict xfail below)",
-)
-@pytest.mark.xfail(
-    strict=True,
-    reason="2026-12-17 09:30 UTC: iteration 0 matches (J within 1e-5 relative, the same cached "
-    "prior), but the batched net step skipped its one update (skipped_updates 1: a gradient "
-    "entry non-finite in the vmapped graph, finite in the single one), so J after the update "
-    "differs (0.25611 vs 0.25499). Open bug in batched._net_step; see BENCHMARKS (eval).",
+    reason="opt-in (EXECHOI_BATCH_EQUIVALENCE=1): 15-18 min on the 2-core machine (two cold net "
+    "graphs, one in a subprocess)",
 )
 @pytest.mark.timeout(2400)
 def test_batched_net_methods_equal_the_single_runner(spec, tmp_path, monkeypatch):
