@@ -189,9 +189,9 @@ def optimise(
     # (the nets') are uncommitted, the optimiser's outputs are committed, and jit lowers the
     # two differently — without this the whole BPTT graph compiled a second time at
     # iteration 1 (measured 2026-12-17: +130 s at H = 300 on the 2-core CPU).
-    params = jax.tree.map(lambda x: jax.device_put(x, _device_of(x)), params)
+    params = _commit(params)
     # the optimiser state too: opt.init's arrays are uncommitted as well (update relowered)
-    state = jax.tree.map(lambda x: jax.device_put(x, _device_of(x)), opt.init(params))
+    state = _commit(opt.init(params))
     update = jax.jit(opt.update)
     w = weights.as_array() if isinstance(weights, LossWeights) else jnp.asarray(weights)
     names = TERMS if net is None else NET_TERMS
@@ -229,6 +229,11 @@ def optimise(
         if progress is not None:
             progress({"stage": "optimise", "iterations": iterations, **rec})
     return out
+
+
+def _commit(tree: Any) -> Any:
+    """Every array of `tree` committed to the one device it lives on (see optimise)."""
+    return jax.tree.map(lambda x: jax.device_put(x, _device_of(x)), tree)
 
 
 def _device_of(x: Any) -> Any:
