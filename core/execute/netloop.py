@@ -59,6 +59,12 @@ class NetState(NamedTuple):
     k: jax.Array  # () int32
 
 
+def net_dtype_for(precision: str) -> str:
+    """NetConfig.net_dtype for spec.execution.precision ("mixed": PCRNN's and BSNN's MLPs in
+    bfloat16; otherwise float32)."""
+    return "bfloat16" if precision == "mixed" else "float32"
+
+
 def net_config(
     dt_s: float, weights: LossWeights | None = None, precision: str = "float32"
 ) -> NetConfig:
@@ -77,7 +83,7 @@ def net_config(
         power_scale_w=100.0,
         potential_scale_j=50.0,
         inertia_scale=0.1,
-        net_dtype="bfloat16" if precision == "mixed" else "float32",
+        net_dtype=net_dtype_for(precision),
     )
 
 

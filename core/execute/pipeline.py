@@ -114,6 +114,7 @@ def execute(
     """Build, draft, execute with `method`, score; returns a core.runner.Result."""
     from core.draft import make_draft
     from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
+    from core.execute.netloop import net_dtype_for
     from core.model import build
     from core.runner import Cancelled, Infeasible, Result
 
@@ -149,10 +150,12 @@ def execute(
     arrays = {**result_arrays(lay, frames, tau), **events}
     ergo = _ergonomics(spec, sim, arrays, facts.events)
     timings["metrics_s"] = time.perf_counter() - t
+    uses_nets = method not in ("draft-only", "pd-only")
+    nd = net_dtype_for(spec.execution.precision)  # the nets' MLP dtype (core.execute.netloop)
     settings = {
         "method": method,
         "horizon": horizon,
-        "iterations": spec.execution.iterations if method not in ("draft-only", "pd-only") else 0,
+        "iterations": spec.execution.iterations if uses_nets else 0,
         "lr": spec.execution.lr,
         "grad_clip": spec.execution.grad_clip,
         "residual_bound_bw": spec.execution.residual_bound_bw,
@@ -161,9 +164,7 @@ def execute(
         "precision": {
             "requested": spec.execution.precision,
             "physics": precision,
-            "nets": "bfloat16 (PCRNN, BSNN MLPs)"
-            if spec.execution.precision == "mixed" and method not in ("draft-only", "pd-only")
-            else precision,
+            "nets": nd if uses_nets and nd != "float32" else precision,
         },
         **dict(sim.settings),
         **extra,
