@@ -10,7 +10,8 @@ the per-frame grip table (GripProbe), --mjx adds the product's MJX forward rollo
 law scored by core.metrics, --elliptic is a what-if on the C model's friction cone.
 
 Usage: python bench/diag_execution.py [--spec SPEC] [--bound BW] [--no-ff] [--json OUT] [--frames]
-       [--grip] [--mjx] [--elliptic IMPRATIO]
+       [--grip] [--mjx] [--elliptic IMPRATIO] [--penetration M] [--grip-safety X]
+       [--flat-wrist SCALE [--flat-extra DEG]] [--wrist-kp SCALE] [--mass KG]
 """
 
 from __future__ import annotations
@@ -55,6 +56,32 @@ def main() -> None:
         metavar="SCALE",
         help="what-if: the C law with the wrists' kp (and kd) scaled by SCALE",
     )
+    ap.add_argument(
+        "--penetration",
+        type=float,
+        metavar="M",
+        help="what-if: core.draft.timeline.GRIP_PENETRATION_M (palm targets inside the faces)",
+    )
+    ap.add_argument(
+        "--near-share",
+        type=float,
+        metavar="S",
+        help="what-if: core.draft.solve_keys.GRASP_NEAR_SHARE (grip along the faces)",
+    )
+    ap.add_argument(
+        "--grip-safety",
+        type=float,
+        metavar="X",
+        help="what-if: core.execute.init_ff.GRIP_SAFETY (feed-forward squeeze / friction need)",
+    )
+    ap.add_argument(
+        "--flat-wrist",
+        type=float,
+        metavar="SCALE",
+        help="what-if: wrist feed-forward += SCALE·kp·Δq, Δq the wrist flex/dev that lays the "
+        "draft's held palm flat on its face (plus --flat-extra deg of flexion); C only",
+    )
+    ap.add_argument("--flat-extra", type=float, default=0.0, metavar="DEG")
     ap.add_argument("--no-ff", action="store_true", help="τ_ff ≡ 0 (pd-only)")
     ap.add_argument("--json", type=Path)
     ap.add_argument("--frames", action="store_true", help="print a per-5-frame table")
@@ -95,16 +122,30 @@ def main() -> None:
         spec = spec.model_copy(
             update={"object": spec.object.model_copy(update={"mass_kg": a.mass})}
         )
+    import core.draft.solve_keys as solve_keys
+    import core.draft.timeline as timeline
+    import core.execute.init_ff as init_ff
+
+    if a.penetration is not None:
+        timeline.GRIP_PENETRATION_M = a.penetration
+    if a.near_share is not None:
+        solve_keys.GRASP_NEAR_SHARE = a.near_share
+    if a.grip_safety is not None:
+        init_ff.GRIP_SAFETY = a.grip_safety
     sim = build(spec)
     m = sim.mj_model
     key = hashlib.sha1(Path(a.spec).read_bytes()).hexdigest()[:8]
     if a.mass is not None:
         key += f"_m{a.mass:g}"
     dkey = f"{key}_{_code_hash('core/draft', 'core/body', 'core/scene')}"
+    dkey += f"_p{timeline.GRIP_PENETRATION_M:g}"
+    if solve_keys.GRASP_NEAR_SHARE != 0.0:
+        dkey += f"_n{solve_keys.GRASP_NEAR_SHARE:g}"
     t0 = time.perf_counter()
     draft = _cached(Path(f"/tmp/exechoi_draft_{dkey}.pkl"), lambda: make_draft(sim))
     draft_s = time.perf_counter() - t0
     fkey = f"{dkey}_{hashlib.sha1((ROOT / 'core/execute/init_ff.py').read_bytes()).hexdigest()[:8]}"
+    fkey += f"_s{init_ff.GRIP_SAFETY:g}"
 
     def ff():
         import jax
@@ -123,13 +164,15 @@ def main() -> None:
     hinge, root = _cached(Path(f"/tmp/exechoi_ff_{fkey}.pkl"), ff)
     ff_s = time.perf_counter() - t0
     tl, rl = np.asarray(sim.torque_limit), np.asarray(sim.residual_limit)
+    gains = Gains.from_sim(sim)
+    if a.flat_wrist is not None:  # what-if only: the product's feed-forward is core/execute
+        hinge = hinge + a.flat_wrist * gains.kp * flat_wrist_dq(sim, draft, a.flat_extra)[:-1]
     tau_ff = np.concatenate([np.clip(hinge, -tl, tl), np.clip(root, -rl, rl)], axis=1)
     if a.no_ff:
         tau_ff[:] = 0.0
     if a.elliptic is not None:  # what-if only (the product's model is core/model.py)
         m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
         m.opt.impratio = a.elliptic
-    gains = Gains.from_sim(sim)
     if a.wrist_kp is not None:  # what-if only: the product's gains are core/body/gains.py
         w = np.array(["wrist" in n for n in sim.hinge_names])
         gains = dataclasses.replace(gains, kp=np.where(w, gains.kp * a.wrist_kp, gains.kp),
@@ -208,6 +251,40 @@ def mjx_forward(sim, spec, draft, zero_ff: bool) -> dict:
         compile_and_run_s=round(wall, 1),
     )
     return out
+
+
+def flat_wrist_dq(sim, draft, extra_deg: float = 0.0) -> np.ndarray:
+    """(K, 29) per draft frame, where the palms are scheduled on the box: the wrist flex/dev
+    change (rad, least squares on the wrist joint axes) that turns each palm's normal onto the
+    box face it faces (the draft's palms are ~2 deg off the faces, fingers out), plus
+    `extra_deg` of flexion; zero elsewhere."""
+    import mujoco
+
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    names = list(sim.hinge_names)
+    hq = np.asarray(sim.hinge_qpos_adr)
+    obj = m.body("object").id
+    sites = [m.site(n).id for n in ("l_palm", "r_palm")]
+    wrist = [[names.index(f"{s}_wrist_flex"), names.index(f"{s}_wrist_dev")] for s in "lr"]
+    jnt = {int(a): i for i, a in enumerate(m.jnt_qposadr)}
+    on = np.asarray(draft.contacts)[:, 2:4].max(axis=1)
+    dq = np.zeros((len(draft.qpos), len(names)))
+    for k in np.nonzero(on > 0)[0]:
+        d.qpos[:] = draft.qpos[k]
+        mujoco.mj_kinematics(m, d)
+        rot = d.xmat[obj].reshape(3, 3)
+        for p in range(2):
+            n = d.site_xmat[sites[p]].reshape(3, 3)[:, 2]
+            a = int(np.argmax(np.abs(rot.T @ n)))
+            face = rot[:, a] * np.sign(rot[:, a] @ n)
+            e = np.cross(n, face)
+            s = np.linalg.norm(e)
+            e = e / s * np.arcsin(min(s, 1.0)) if s > 1e-9 else e
+            axes = np.array([d.xaxis[jnt[int(hq[j])]] for j in wrist[p]]).T
+            dq[k, wrist[p]] = np.linalg.lstsq(axes, e, rcond=None)[0]
+            dq[k, wrist[p][0]] += np.radians(extra_deg)
+    return dq * on[:, None]
 
 
 class GripProbe:
