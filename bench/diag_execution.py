@@ -57,6 +57,13 @@ def main() -> None:
         help="what-if: the C law with the wrists' kp (and kd) scaled by SCALE",
     )
     ap.add_argument(
+        "--wrist-kd",
+        type=float,
+        metavar="SCALE",
+        help="what-if: the wrists' damping scaled by SCALE in the C law and in the model's "
+        "implicit dof_damping (--wrist-kp scales the law's kd only: the model keeps its damping)",
+    )
+    ap.add_argument(
         "--penetration",
         type=float,
         metavar="M",
@@ -177,6 +184,11 @@ def main() -> None:
         w = np.array(["wrist" in n for n in sim.hinge_names])
         gains = dataclasses.replace(gains, kp=np.where(w, gains.kp * a.wrist_kp, gains.kp),
                                     kd=np.where(w, gains.kd * a.wrist_kp, gains.kd))  # fmt: skip
+    if a.wrist_kd is not None:  # what-if only, law and model alike
+        w = np.array(["wrist" in n for n in sim.hinge_names])
+        gains = dataclasses.replace(gains, kd=np.where(w, gains.kd * a.wrist_kd, gains.kd))
+        dof = np.asarray(sim.hinge_qpos_adr)[w] - 1  # one free joint before the hinges
+        m.dof_damping[dof] *= a.wrist_kd
     probe = GripProbe(sim, draft) if a.grip else None
     t0 = time.perf_counter()
     out = rollout_c(m, gains, np.asarray(sim.hinge_qpos_adr),
@@ -190,7 +202,7 @@ def main() -> None:
     rec.update(draft_s=round(draft_s, 1), ff_s=round(ff_s, 1), c_rollout_s=round(c_s, 2),
                bound_bw=spec.execution.residual_bound_bw, ff=not a.no_ff)  # fmt: skip
     if a.mjx:
-        rec["mjx"] = mjx_forward(sim, spec, draft, zero_ff=a.no_ff)
+        rec["mjx"] = mjx_forward(sim, spec, draft, zero_ff=a.no_ff, wrist_kd=a.wrist_kd)
     if a.frames:
         for row in rec.pop("table"):
             print(row)
@@ -202,9 +214,10 @@ def main() -> None:
     del mujoco
 
 
-def mjx_forward(sim, spec, draft, zero_ff: bool) -> dict:
+def mjx_forward(sim, spec, draft, zero_ff: bool, wrist_kd: float | None = None) -> dict:
     """The product's compiled MJX forward rollout (ID feed-forward or τ_ff ≡ 0, no optimisation)
-    scored by core.metrics.compute_metrics, as core.execute.pipeline does for pd-only."""
+    scored by core.metrics.compute_metrics, as core.execute.pipeline does for pd-only.
+    `wrist_kd`: the --wrist-kd what-if (the law's kd and the model's dof_damping alike)."""
     from core.execute.engine import zero_params
     from core.execute.facts import rollout_facts
     from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
@@ -214,6 +227,13 @@ def mjx_forward(sim, spec, draft, zero_ff: bool) -> dict:
     ex = spec.execution
     ds = stand_data(sim)
     lay, sa = make_layout(sim, ds), make_sim_arrays(sim, ds)
+    if wrist_kd is not None:
+        w = np.array(["wrist" in n for n in sim.hinge_names])
+        dof = np.asarray(lay.hinge_dof_adr)[w]
+        damping = sa.base_damping.at[dof].multiply(wrist_kd)
+        sa = dataclasses.replace(sa, kd=np.where(w, sa.kd * wrist_kd, sa.kd),
+                                 base_damping=damping,
+                                 m=sa.m.replace(dof_damping=damping))  # fmt: skip
     da = make_draft_arrays(sim, lay, draft)
     h = da.qpos.shape[0] - 1
     t0 = time.perf_counter()
