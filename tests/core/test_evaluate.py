@@ -235,12 +235,13 @@ def _single_runs_main(spec_json: str, cases: str, out: str, drafts: str) -> None
 )
 @pytest.mark.xfail(
     strict=True,
-    reason="2026-12-17 13:17 UTC: no update is skipped any more (the batched accept test read an "
-    "all-finite share as 0.99999994, fixed in batched._finite_share) and exechoi matches (J after "
-    "the update 0.254994 vs 0.254993, 0.406693 vs 0.406697), but no-lagbiopn trial 0's J after "
-    "the update is 0.120719 batched vs 0.120523 single (1.6e-3 relative; trial 1 2.5e-4). Not "
-    "measured why; suspect: AdamW's first step is ±lr for every entry with |g| >> 1e-8, and "
-    "hundreds of entries are < 1e-6, so noise-level batched-vs-single differences flip steps.",
+    reason="measured 2026-12-17 (session 5, bench/diag_batched_grads.py; BENCHMARKS 'Batched "
+    "gradients (session 5)'): exechoi matches; no-lagbiopn trial 0's J after the update is "
+    "0.120718 batched vs 0.120523 single (1.6e-3 relative). Not AdamW sign flips (no-lagbiopn: 0 "
+    "flipped gradient signs, update differences < 2.4e-5; exechoi has 2 and matches) nor the "
+    "mask or start (bit-identical parameters and inputs): the batched update evaluated in the "
+    "single graph gives 0.120522, the vmapped graph at the same parameters 0.120718, so the "
+    "vmapped forward itself departs at these parameters (iteration 0: 2e-5); cause not found.",
 )
 @pytest.mark.timeout(2400)
 def test_batched_net_methods_equal_the_single_runner(spec, tmp_path, monkeypatch):
