@@ -254,7 +254,8 @@ def mjx_forward(sim, spec, draft, zero_ff: bool, wrist_kd: float | None = None) 
             for k in range(ev["lift_onset"], 101)]  # fmt: skip
     out = {k.split("/", 1)[1]: v for k, v in metrics.items()
            if k.split("/", 1)[1] in ("failure_class", "end_frame", "success", "penetration_max_cm",
-                                     "slip_peak_cm_s", "work_kj")}  # fmt: skip
+                                     "slip_peak_cm_s", "work_kj", "joint_limit_excess_max_deg",
+                                     "root_residual_peak_bw")}  # fmt: skip
     # past the first failure too (the classification stops there): the box's first frame 10 cm
     # under its start and the deepest palm/box penetration, over the whole rollout
     lift = q[:, oa + 2] - q[0, oa + 2]
@@ -265,6 +266,9 @@ def mjx_forward(sim, spec, draft, zero_ff: bool, wrist_kd: float | None = None) 
         box_lift_max_m_whole=float(np.nanmax(lift[:rel])),
         box_below_start_10cm_frame=int(ev["lift_onset"] + drop[0]) if len(drop) else None,
         penetration_over_3cm_frames=[int(k) for k in np.nonzero(pen_k > 0.03)[0][:5]],
+        joint_limit_over_5deg_frames=[
+            int(k) for k in np.nonzero(np.asarray(f.joint_limit_excess_deg) > 5.0)[0][:5]
+        ],
         box_lift_max_m=float(np.nanmax(q[: min(rel, end + 1), oa + 2] - q[0, oa + 2])),
         box_tilt_max_deg_lift=float(np.nanmax(tilt)) if tilt else None,
         pelvis_drop_max_m=float(np.nanmax(draft.qpos[: end + 1, 2] - q[: end + 1, 2])),
