@@ -62,6 +62,7 @@ class JobOut:
     skipped_updates: int = 0
     nets: dict[str, Any] | None = None  # netloop.summarise_outputs of the final rollout
     prior: dict[str, Any] | None = None  # the distilled prior's info (path, cached, L_dist)
+    selected_iteration: int = 0  # whose rollout `frames` is: lowest finite J (engine.optimise)
 
 
 def _fns(lay: Any, horizon: int, substeps: int, dt_s: float, method: str) -> Any:
@@ -313,7 +314,7 @@ def _run_chunk(
         step = "net_step"
     w = default_weights().as_array()
     losses, shares = [], []
-    fr = None
+    best = _BestIterate(size)
     for r in range(ex.iterations + 1):
         _check_stop(should_stop, f"at iteration {r}")
         last = jnp.asarray(r == ex.iterations)
@@ -321,8 +322,9 @@ def _run_chunk(
         params, state, j, share, fr = call(step, *step_args, what=f"bptt {r}")
         losses.append(np.asarray(j)[:n])
         shares.append(np.asarray(share)[:n])
+        best.offer(r, np.asarray(j), np.asarray(share), fr, last=r == ex.iterations)
     outs = []
-    for i, f in enumerate(B.unstack(fr, n)):
+    for i, f in enumerate(B.unstack(best.frames, n)):
         ls = [float(x[i]) if math.isfinite(float(x[i])) else None for x in losses]
         sh = [float(x[i]) for x in shares]
         skipped = sum(1 for k in range(ex.iterations) if sh[k] < 1.0 or ls[k] is None)
@@ -332,8 +334,38 @@ def _run_chunk(
 
             f = dict(f)
             summary, prior = summarise_outputs(f.pop("net")), nets[i].prior_info
-        outs.append(JobOut(f, f["tau"][1:], f["power_pos_w"][1:], ls, sh, skipped, summary, prior))
+        outs.append(JobOut(f, f["tau"][1:], f["power_pos_w"][1:], ls, sh, skipped, summary, prior,
+                           int(best.iteration[i])))  # fmt: skip
     return outs
+
+
+class _BestIterate:
+    """Per trial, the rollout of the lowest finite J over iterations 0..R whose gradient was
+    all finite — engine.optimise's selection rule, kept on the device (a where-select per
+    iteration over the stacked frames); a trial with none keeps the last evaluation."""
+
+    def __init__(self, size: int) -> None:
+        self.j = np.full(size, np.inf)
+        self.iteration = np.zeros(size, int)
+        self.frames: Any = None
+        self._seen = np.zeros(size, bool)
+
+    def offer(self, r: int, j: np.ndarray, share: np.ndarray, frames: Any, last: bool) -> None:
+        ok = np.isfinite(j) & (share == 1.0)
+        take = (ok & (j < self.j)) | (last & ~self._seen & ~ok)
+        if self.frames is None:
+            take = np.ones_like(take)
+        self._seen |= ok
+        self.j = np.where(ok & (j < self.j), j, self.j)
+        self.iteration = np.where(take, r, self.iteration)
+        if self.frames is None or take.all():
+            self.frames = frames
+        elif take.any():
+            self.frames = jax.tree.map(lambda a, b: _select(take, a, b), frames, self.frames)
+
+
+def _select(mask: np.ndarray, a: jax.Array, b: jax.Array) -> jax.Array:
+    return jnp.where(jnp.asarray(mask).reshape((-1,) + (1,) * (a.ndim - 1)), a, b)
 
 
 def run_jobs(

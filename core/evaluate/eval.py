@@ -65,6 +65,7 @@ def _execute(jobs, methods, ex, batch, progress, stop, keep_arrays) -> tuple[dic
                 "executed": True,
                 "losses": out.losses,
                 "skipped_updates": out.skipped_updates,
+                "selected_iteration": out.selected_iteration,
             }
             if out.nets is not None:  # the nets ran in the loop (grad methods)
                 rec["nets"] = out.nets

@@ -132,10 +132,11 @@ def compile_fns(
 class OptimResult:
     """The outcome of R BPTT iterations."""
 
-    params: dict[str, Any]
-    frames: dict[str, Any]  # frames 0..H of the final parameters
+    params: dict[str, Any]  # the selected iterate's (see optimise)
+    frames: dict[str, Any]  # frames 0..H of the selected parameters
     history: list[dict[str, Any]] = field(default_factory=list)
     skipped_updates: int = 0
+    selected_iteration: int = 0  # the iterate returned: lowest finite J over 0..R
 
 
 def finite_share(tree: Any) -> float:
@@ -179,8 +180,14 @@ def optimise(
     `weights` are the fixed w_⋆ (7,); with the nets only the root residual's is used (BSNN's
     w_k replaces the rest). Non-finite gradients (or loss) skip the update and are counted;
     every iteration records J, the per-term sums and the share of finite gradient entries. One
-    more evaluation after the last update gives the final rollout (same compiled graph,
+    more evaluation after the last update scores the last iterate (same compiled graph,
     gradient discarded).
+
+    Returned: the iterate with the lowest J over 0..R among those whose loss and gradient were
+    finite (its parameters and rollout; `selected_iteration`), not blindly the last. Measured
+    (session 4, nominal H = 300, R = 40, lr 3e-4): J 25,741 → best 7,024 at iteration 38 →
+    final 16,822, swinging 7 K–33 K from iteration 3 on, so the last iterate was often far from
+    the best one seen.
     """
     from core.execute.netloop import NET_TERMS
 
@@ -196,6 +203,7 @@ def optimise(
     w = weights.as_array() if isinstance(weights, LossWeights) else jnp.asarray(weights)
     names = TERMS if net is None else NET_TERMS
     out = OptimResult(params=params, frames={})
+    best: float | None = None
     for r in range(iterations + 1):
         if should_stop is not None and should_stop():
             from core.runner import Cancelled
@@ -211,8 +219,10 @@ def optimise(
             "terms": {k: float(v) for k, v in zip(names, np.asarray(per_term), strict=True)},
             "finite_grad_share": share,
         }
-        out.frames = fr
-        out.params = params
+        if math.isfinite(j_f) and share == 1.0 and (best is None or j_f < best):
+            best, out.selected_iteration, out.frames, out.params = j_f, r, fr, params
+        elif best is None and r == iterations:  # nothing finite at all: the last, as it is
+            out.selected_iteration, out.frames, out.params = r, fr, params
         if r == iterations:
             rec["wall_s"] = round(time.perf_counter() - t0, 3)
             out.history.append({**rec, "final": True})

@@ -77,6 +77,8 @@ def _run_nets(method, fns, sim, lay, sa, da, d0, spec, progress, should_stop):
     extra = {
         "skipped_updates": res.skipped_updates,
         "finite_grad_share": [h["finite_grad_share"] for h in res.history],
+        # the rollout and metrics are those of this iterate (lowest finite J, engine.optimise)
+        "selected_iteration": res.selected_iteration,
         "loss_weights": {
             "fixed": default_weights().__dict__,
             "schedule": "BSNN w_k = w_tot π_k on t..s" if nets.switches.bsnn else "constant",

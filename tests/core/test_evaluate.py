@@ -170,6 +170,26 @@ def test_batched_step_accepts_an_all_finite_gradient_of_any_size():
             np.testing.assert_array_equal(x[1], y[1])
 
 
+def test_batched_keeps_each_trials_lowest_j_iterate():
+    """batched._BestIterate, engine.optimise's selection per trial: 3 trials over iterations
+    0..2 with J (trial 0) falling, (trial 1) best at 0, (trial 2) best at 1 but with a
+    non-finite gradient there, and a 4th never finite (keeps the last evaluation)."""
+    import jax.numpy as jnp
+
+    from core.evaluate import batched
+
+    js = np.array([[5.0, 9.0, 7.0, np.nan], [4.0, 9.5, 1.0, np.nan], [3.0, 9.9, 6.0, np.nan]])
+    shares = np.ones_like(js)
+    shares[1, 2] = 0.5  # trial 2's iteration-1 gradient was not all finite: not eligible
+    best = batched._BestIterate(4)
+    for r in range(3):
+        frames = {"x": jnp.full((4, 2, 3), float(r)), "y": jnp.full((4,), float(r))}
+        best.offer(r, js[r], shares[r], frames, last=r == 2)
+    np.testing.assert_array_equal(best.iteration, [2, 0, 2, 2])
+    np.testing.assert_array_equal(np.asarray(best.frames["x"])[:, 0, 0], [2, 0, 2, 2])
+    np.testing.assert_array_equal(np.asarray(best.frames["y"]), [2, 0, 2, 2])
+
+
 # ---- the nets in the batched path == the single-execution runner ------------------------
 
 

@@ -97,6 +97,32 @@ def test_optimiser_reduces_the_objective(win):
     assert all(h["finite_grad_share"] == 1.0 for h in res.history)
     assert losses[-1] < losses[0], losses
     assert res.history[-1].get("final") and len(res.history) == 4
+    # the returned iterate is the lowest-J one, and its parameters really give that J
+    assert res.selected_iteration == int(np.argmin(losses)), (res.selected_iteration, losses)
+    (j_sel, _, _), _ = _loss_grad(win, res.params)
+    assert float(j_sel) == pytest.approx(min(losses), rel=1e-5)
+
+
+def test_a_worse_last_iterate_is_not_the_one_returned(win):
+    """An lr 1000x the default makes the step overshoot (τ̄_ff moves by ~0.3 of each actuator's
+    limit): J rises, and optimise returns the iteration-0 parameters and rollout, not the last."""
+    from core.execute.engine import optimise
+    from core.execute.losses import default_weights
+
+    ex = win["sim"].spec.execution
+    res = optimise(
+        win["fns"], win["sa"], win["da"], win["d0"], win["params"],
+        iterations=1, lr=1000 * ex.lr, grad_clip=ex.grad_clip, weights=default_weights(),
+    )  # fmt: skip
+    j0, j1 = (h["loss"] for h in res.history)
+    assert j1 > j0, (j0, j1)
+    assert res.selected_iteration == 0
+    np.testing.assert_array_equal(
+        np.asarray(res.params["tau_ff"]), np.asarray(win["params"]["tau_ff"])
+    )
+    (j_sel, _, fr), _ = _loss_grad(win, res.params)
+    assert float(j_sel) == pytest.approx(j0, rel=1e-6)
+    np.testing.assert_allclose(np.asarray(res.frames["qpos"]), np.asarray(fr["qpos"]), atol=1e-6)
 
 
 def test_zero_pd_gains_make_the_humanoid_fall(win):
