@@ -257,11 +257,11 @@ def _single_runs_main(spec_json: str, cases: str, out: str, drafts: str) -> None
     strict=True,
     reason="measured 2026-12-17 (session 5, bench/diag_batched_grads.py; BENCHMARKS 'Batched "
     "gradients (session 5)'): exechoi matches; no-lagbiopn trial 0's J after the update is "
-    "0.120718 batched vs 0.120523 single (1.6e-3 relative). Not AdamW sign flips (no-lagbiopn: 0 "
-    "flipped gradient signs, update differences < 2.4e-5; exechoi has 2 and matches) nor the "
-    "mask or start (bit-identical parameters and inputs): the batched update evaluated in the "
-    "single graph gives 0.120522, the vmapped graph at the same parameters 0.120718, so the "
-    "vmapped forward itself departs at these parameters (iteration 0: 2e-5); cause not found.",
+    "0.12072 batched vs 0.12052 single (1.6e-3). Same start, mask and lanes (bit-identical; no "
+    "lane coupling), 0 AdamW sign flips, updates < 3e-5 apart; but in ONE graph the batched "
+    "update gives 0.12072 and the single update 0.12052: J is discontinuous at this p1 (rollouts "
+    "equal to 2e-7 up to frame 7, then the last step's torque jumps 0.2 N m). Not a batching "
+    "bug; the 1e-4 bound on J after the update is not meaningful here (branch not identified).",
 )
 @pytest.mark.timeout(2400)
 def test_batched_net_methods_equal_the_single_runner(spec, tmp_path, monkeypatch):
