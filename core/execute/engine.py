@@ -137,6 +137,8 @@ class OptimResult:
     history: list[dict[str, Any]] = field(default_factory=list)
     skipped_updates: int = 0
     selected_iteration: int = 0  # the iterate returned: lowest finite J over 0..R
+    last_params: dict[str, Any] | None = None  # after the last update (iterate R), whatever J
+    last_frames: dict[str, Any] | None = None  # the rollout of last_params
 
 
 def finite_share(tree: Any) -> float:
@@ -224,6 +226,7 @@ def optimise(
         elif best is None and r == iterations:  # nothing finite at all: the last, as it is
             out.selected_iteration, out.frames, out.params = r, fr, params
         if r == iterations:
+            out.last_params, out.last_frames = params, fr
             rec["wall_s"] = round(time.perf_counter() - t0, 3)
             out.history.append({**rec, "final": True})
             break

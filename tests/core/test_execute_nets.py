@@ -151,15 +151,17 @@ def test_ablation_disables_its_part_and_excludes_its_parameters(nw, runs, method
     res, n = runs[method], nw["nets"][method]
     assert res.skipped_updates == 0
     assert all(h["finite_grad_share"] == 1.0 for h in res.history)
-    p0, p1 = n.params, res.params["ctrl"]
+    # the parameters after the update (the returned iterate is the lowest-J one, which at R = 1
+    # may be iteration 0's: session 5 measured J rising after the first step in these runs)
+    p0, p1 = n.params, res.last_params["ctrl"]
     # excluded: bit-identical after the update; the rest of the bundle and τ̄_ff moved
     excluded = list(_leaves(PART[method](p0), PART[method](p1)))
     assert excluded and all(np.array_equal(a, b) for a, b in excluded)
-    assert not np.array_equal(res.params["tau_ff"], nw["units"])
+    assert not np.array_equal(res.last_params["tau_ff"], nw["units"])
     moved = [m for m in ABLATIONS if m != method and m != "no-limn"]  # LiMN's grad is 0 at init
     for m in moved:
         assert any(not np.array_equal(a, b) for a, b in _leaves(PART[m](p0), PART[m](p1))), m
-    out = {k: np.asarray(v) for k, v in res.frames["net"].items()}
+    out = {k: np.asarray(v) for k, v in res.last_frames["net"].items()}  # the updated rollout
     terms = res.history[-1]["terms"]
     if method == "no-pcrnn":
         assert np.all(out["delta_tau"] == 0.0) and np.all(out["alpha_d"] == 1.0)
