@@ -341,22 +341,24 @@ def _run_chunk(
 
 class _BestIterate:
     """Per trial, the rollout of the lowest finite J over iterations 0..R whose gradient was
-    all finite — engine.optimise's selection rule, kept on the device (a where-select per
-    iteration over the stacked frames); a trial with none keeps the last evaluation."""
+    all finite — engine.optimise's selection rule (engine.selectable), kept on the device (a
+    where-select per iteration over the stacked frames); a trial with none keeps the last
+    evaluation."""
 
     def __init__(self, size: int) -> None:
-        self.j = np.full(size, np.inf)
+        self.j = np.full(size, np.inf)  # stays inf until a trial has a selectable iterate
         self.iteration = np.zeros(size, int)
         self.frames: Any = None
-        self._seen = np.zeros(size, bool)
 
     def offer(self, r: int, j: np.ndarray, share: np.ndarray, frames: Any, last: bool) -> None:
-        ok = np.isfinite(j) & (share == 1.0)
-        take = (ok & (j < self.j)) | (last & ~self._seen & ~ok)
+        from core.execute.engine import selectable
+
+        ok = selectable(j, share)
+        better = ok & (j < self.j)
+        take = better | (last & np.isinf(self.j) & ~ok)
         if self.frames is None:
             take = np.ones_like(take)
-        self._seen |= ok
-        self.j = np.where(ok & (j < self.j), j, self.j)
+        self.j = np.where(better, j, self.j)
         self.iteration = np.where(take, r, self.iteration)
         if self.frames is None or take.all():
             self.frames = frames

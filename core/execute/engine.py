@@ -141,6 +141,11 @@ class OptimResult:
     last_frames: dict[str, Any] | None = None  # the rollout of last_params
 
 
+def selectable(j: Any, share: Any) -> Any:
+    """Whether an iterate may be returned by optimise (elementwise): finite J, all-finite grad."""
+    return np.isfinite(j) & (np.asarray(share) == 1.0)
+
+
 def finite_share(tree: Any) -> float:
     """Share of finite entries over every leaf of a gradient pytree."""
     leaves = [np.asarray(x) for x in jax.tree.leaves(tree)]
@@ -221,7 +226,7 @@ def optimise(
             "terms": {k: float(v) for k, v in zip(names, np.asarray(per_term), strict=True)},
             "finite_grad_share": share,
         }
-        if math.isfinite(j_f) and share == 1.0 and (best is None or j_f < best):
+        if selectable(j_f, share) and (best is None or j_f < best):
             best, out.selected_iteration, out.frames, out.params = j_f, r, fr, params
         elif best is None and r == iterations:  # nothing finite at all: the last, as it is
             out.selected_iteration, out.frames, out.params = r, fr, params
