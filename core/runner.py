@@ -16,9 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from core.methods import METHODS
 from core.spec import VariantSpec
 
-METHODS = ("draft-only", "pd-only", "exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
 _COMPILED: dict[tuple, Any] = {}  # (model shape, H, S, dt, method kind) -> Compiled
 
 

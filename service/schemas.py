@@ -8,12 +8,11 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from core.methods import METHODS
 from core.spec import VariantSpec
 
 JobKind = Literal["execute", "eval", "sweep", "draft"]
-Method = Literal[
-    "exechoi", "draft-only", "pd-only", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn"
-]
+Method = Literal[METHODS]  # the tuple spreads into the Literal's values
 StatusName = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 
 

@@ -10,15 +10,15 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
 from core.cli import EXIT_BAD_INPUT, EXIT_INFEASIBLE
 from core.cli.validate import load_or_exit
+from core.methods import METHODS
 from core.spec import SpecError
 
 err = Console(stderr=True, soft_wrap=True)
-METHOD_NAMES = ("draft-only", "pd-only", "exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
 
 
 def execute(
     spec_path: Path = typer.Argument(..., metavar="SPEC", help="YAML or JSON variant spec"),
-    method: str = typer.Option("exechoi", "--method", help="|".join(METHOD_NAMES)),
+    method: str = typer.Option("exechoi", "--method", help="|".join(METHODS)),
     out: Path = typer.Option(..., "--out", help="output directory for result.json, rollout.npz"),
     iters: int | None = typer.Option(None, "--iters", help="gradient iterations R (0-500)"),
     horizon: int | None = typer.Option(None, "--horizon", help="control steps H (4-3000)"),
@@ -26,8 +26,8 @@ def execute(
 ) -> None:
     """Execute a variant physically (MJX) and score it."""
     spec = load_or_exit(spec_path)
-    if method not in METHOD_NAMES:
-        err.print(f"--method: must be one of {', '.join(METHOD_NAMES)} (got {method!r})")
+    if method not in METHODS:
+        err.print(f"--method: must be one of {', '.join(METHODS)} (got {method!r})")
         raise typer.Exit(EXIT_BAD_INPUT)
     changes = {
         k: v

@@ -28,8 +28,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from core.evaluate import batch as B
+from core.methods import NET_METHODS
 
-GRAD_METHODS = ("exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
 _CACHE: dict[tuple, Any] = {}
 
 
@@ -391,7 +391,7 @@ def run_jobs(
     for j in jobs:
         if j.lay.key() != key0 or int(j.da.qpos.shape[0]) - 1 != horizon:
             raise ValueError(f"job {j.label}: not of the batch's model family (layout, H)")
-    grad = method in GRAD_METHODS
+    grad = method in NET_METHODS
     d_bytes = B.tree_bytes(
         jax.eval_shape(
             _fns(jobs[0].lay, horizon, ex.substeps, ex.dt_s, method).x0,

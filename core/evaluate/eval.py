@@ -11,16 +11,15 @@ from typing import Any
 
 from core.evaluate.batch import BatchSettings
 from core.evaluate.trials import Trial
+from core.methods import METHODS
 from core.spec import SpecError, VariantSpec
-
-ALL_METHODS = ("draft-only", "pd-only", "exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
 
 
 def check_methods(methods: Sequence[str]) -> list[str]:
     """Validated, de-duplicated method list (SpecError naming the allowed ones)."""
-    bad = [m for m in methods if m not in ALL_METHODS]
+    bad = [m for m in methods if m not in METHODS]
     if bad or not methods:
-        raise SpecError([f"methods: {', '.join(bad) or '(none)'} not in {', '.join(ALL_METHODS)}"])
+        raise SpecError([f"methods: {', '.join(bad) or '(none)'} not in {', '.join(METHODS)}"])
     return list(dict.fromkeys(methods))
 
 

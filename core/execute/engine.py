@@ -20,8 +20,7 @@ from core.execute.init_ff import inverse_dynamics_ff
 from core.execute.layout import N_HINGE, DraftArrays, Layout, SimArrays
 from core.execute.losses import TERMS, LossWeights, loss_terms, objective
 from core.execute.rollout import Controller, frame0, initial_data, rollout, with_frame0
-
-METHODS = ("draft-only", "pd-only", "exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
+from core.methods import METHODS
 
 
 @dataclass(frozen=True)

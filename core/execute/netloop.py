@@ -25,6 +25,7 @@ import numpy as np
 from core.execute.init_ff import QACC_SMOOTH_FRAMES, smooth_time
 from core.execute.layout import N_HINGE, DraftArrays, Layout
 from core.execute.losses import TERMS, LossWeights, default_weights
+from core.methods import NET_METHODS
 from core.nets import (
     Controller,
     NetConfig,
@@ -44,7 +45,6 @@ from core.nets.adapter import PRIOR_CTX_DIM, inputs_from_obs, prior_context
 from core.nets.controller import BioTerms
 
 NET_TERMS = (*TERMS, "sch", "bio", "lambda")  # per-term record of the nets' objective
-NET_METHODS = ("exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
 N_CTX = 4  # scene context: object/body mass, object μ, pick-up and platform height / stature
 DISTILL_STEPS = 300
 DISTILL_LR = 3e-3

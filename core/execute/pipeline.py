@@ -10,6 +10,7 @@ import numpy as np
 
 from core.execute.facts import result_arrays, rollout_facts
 from core.execute.losses import default_weights
+from core.methods import NET_METHODS
 from core.metrics import compute_metrics
 from core.metrics.signals import positive_power_w
 
@@ -152,7 +153,7 @@ def execute(
     arrays = {**result_arrays(lay, frames, tau), **events}
     ergo = _ergonomics(spec, sim, arrays, facts.events)
     timings["metrics_s"] = time.perf_counter() - t
-    uses_nets = method not in ("draft-only", "pd-only")
+    uses_nets = method in NET_METHODS
     nd = net_dtype_for(spec.execution.precision)  # the nets' MLP dtype (core.execute.netloop)
     settings = {
         "method": method,

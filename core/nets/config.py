@@ -9,12 +9,14 @@ from typing import Any
 
 import numpy as np
 
+from core.methods import NET_METHODS
+
 # Objective terms of Table 1, in this order everywhere (BSNN outputs, constant weights).
 OMEGA: tuple[str, ...] = ("t", "c", "g", "p", "e", "s")
 
 NET_DTYPES: tuple[str, ...] = ("float32", "bfloat16")
 
-METHODS: tuple[str, ...] = ("exechoi", "no-pcrnn", "no-bsnn", "no-lagbiopn", "no-limn")
+METHODS: tuple[str, ...] = NET_METHODS
 
 
 @dataclass(frozen=True)
