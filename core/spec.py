@@ -221,7 +221,10 @@ class ModuleSwitches(_Strict):
 
 class ExecutionSpec(_Strict):
     dt_s: float = _f(1 / 240, 1 / 15, "s", 1 / 30, "control time step")
-    substeps: int = Field(2, ge=1, le=8, description="physics substeps per control step [-]")
+    # 8, not the paper's 2 (PhysX): at 30 Hz x 2 MuJoCo's step is 16.7 ms, its contact time
+    # constant 33 ms, and the two-palm grip turns the box out of the hands (BENCHMARKS
+    # "Execution physics (session 6)": box held to frame 187 at S = 8 vs 96 at S = 2).
+    substeps: int = Field(8, ge=1, le=16, description="physics substeps per control step [-]")
     horizon: int = Field(300, ge=4, le=3000, description="control steps H [-]")
     iterations: int = Field(40, ge=0, le=500, description="gradient iterations R [-]")
     lr: float = _f(1e-6, 0.1, "-", 3e-4, "AdamW learning rate")

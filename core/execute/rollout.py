@@ -76,15 +76,18 @@ def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps, dt_s):
     ctrl-clamped by MuJoCo; the law clips u). Measured on the nominal draft: with the damping
     outside the strength budget (the old law), shoulders lagged the reach by 0.6 rad while
     saturated (kd·q̂̇ alone exceeded their strength); with it inside, 0.03-0.06 rad.
-    The root residual = clip(τ̄_ff,root + Δτ_root + root PD toward q1's root, ±bound)."""
+    The root residual = clip(τ̄_ff,root + Δτ_root + root PD toward q1's root, ±bound).
+    The S steps are a lax.scan: the graph (and its compile) holds one mjx.step whatever S.
+    Session 5 measured the scan form at S = 2 against a Python loop: bit-identical gradient,
+    compile 260 vs 230 s; at S = 8 (the default since session 6) a loop would hold 8 copies."""
     hq = np.asarray(lay.hinge_qpos_adr)
     hv = np.asarray(lay.hinge_dof_adr)
     qd_hat = (q1[hq] - q0[hq]) / dt_s
     kd = alpha * sa.kd
-    tau_sum = jnp.zeros(lay.nu, d.qpos.dtype)
-    power = jnp.zeros((), d.qpos.dtype)
-    for s in range(substeps):
-        q_tgt = q0[hq] + (s / substeps) * (q1[hq] - q0[hq])
+
+    def one(carry, frac):  # one physics step at share `frac` of the control step
+        d, tau_sum, power = carry
+        q_tgt = q0[hq] + frac * (q1[hq] - q0[hq])
         qd = d.qvel[hv]
         fb = alpha * sa.kp * (q_tgt - d.qpos[hq]) + kd * (qd_hat - qd)
         u = jnp.clip(tau_ff[:N_HINGE] + dtau[:N_HINGE] + fb, -sa.torque_limit, sa.torque_limit)
@@ -93,7 +96,12 @@ def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps, dt_s):
         ctrl = jnp.concatenate([u + kd * qd, res])
         d = _as_dtypes(mjx.step(m_k, d.replace(ctrl=ctrl)), d)
         power = power + jnp.sum(jax.nn.relu(u * d.qvel[hv]))
-        tau_sum = tau_sum + jnp.concatenate([u, res])
+        return (d, tau_sum + jnp.concatenate([u, res]), power), None
+
+    zero = (jnp.zeros(lay.nu, d.qpos.dtype), jnp.zeros((), d.qpos.dtype))
+    fracs = jnp.arange(substeps, dtype=d.qpos.dtype) / substeps
+    # a scan, not a Python loop: one copy of mjx.step (and its adjoint) in the graph whatever S
+    (d, tau_sum, power), _ = jax.lax.scan(one, (d, *zero), fracs)
     return d, tau_sum / substeps, power / substeps
 
 

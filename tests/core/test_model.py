@@ -77,9 +77,11 @@ def test_settings_recorded(sim_small):
     st = sim_small.settings
     assert st["solver"] == "newton" and st["integrator"] == "implicitfast"
     assert st["iterations"] == 4 and st["ls_iterations"] == 8
-    # dt = 0.033333 s / 2 substeps
-    assert st["timestep_s"] == pytest.approx(0.0166665)
-    assert sim_small.mj_model.opt.timestep == pytest.approx(0.0166665)
+    # dt = 0.033333 s / 8 substeps; contact time constant max(0.02 s, 2 timesteps) = 0.02 s
+    assert st["substeps"] == 8
+    assert st["timestep_s"] == pytest.approx(0.033333 / 8)
+    assert sim_small.mj_model.opt.timestep == pytest.approx(0.033333 / 8)
+    assert st["solref"][0] == pytest.approx(0.02)
     assert sim_small.mj_model.opt.iterations == 4
 
 
