@@ -9,7 +9,8 @@ from typing import Any
 
 import numpy as np
 
-BASELINES = ("draft-only", "pd-only")
+from core.methods import BASELINES
+
 LABELS = {
     "draft-only": "Draft-only (A)",
     "pd-only": "PD-only",
