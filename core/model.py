@@ -89,7 +89,10 @@ def _options(spec_mj: mujoco.MjSpec, spec: VariantSpec) -> float:
     opt.solver = mujoco.mjtSolver.mjSOL_NEWTON
     opt.iterations = ex.solver_iterations
     opt.ls_iterations = ex.ls_iterations
-    opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    opt.cone = (
+        mujoco.mjtCone.mjCONE_ELLIPTIC if ex.cone == "elliptic" else mujoco.mjtCone.mjCONE_PYRAMIDAL
+    )
+    opt.impratio = ex.impratio
     opt.gravity = (0.0, 0.0, -GRAVITY_M_S2)
     # no self-collision and no implicit geom-geom contacts: only the explicit pairs collide
     spec_mj.compiler.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE
@@ -207,7 +210,7 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         "solver": "newton",
         "iterations": spec.execution.solver_iterations,
         "ls_iterations": spec.execution.ls_iterations,
-        "cone": "pyramidal",
+        "cone": spec.execution.cone,
         "condim": 3,
         "solref": [timeconst_s, 1.0],
         "solimp": list(SOLIMP),

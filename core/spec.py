@@ -238,6 +238,16 @@ class ExecutionSpec(_Strict):
     )
     solver_iterations: int = Field(4, ge=1, le=50, description="Newton iterations [-]")
     ls_iterations: int = Field(8, ge=1, le=50, description="line-search iterations [-]")
+    # The friction cone. Pyramidal (the default) lets a squeezed box creep down between the
+    # palms under MuJoCo's soft friction: on the nominal draft (MuJoCo C, ID feed-forward + PD)
+    # it sank 6-20 cm below the draft over the carry and left the hands at frame 187. Elliptic
+    # kept it within ~5 cm and in hand to 231 (BENCHMARKS "Grip creep and the friction cone"),
+    # but needs ~20 Newton iterations (solver_iterations) at impratio 2: at 4-10 the solve
+    # diverges; impratio 1 ran at 10.
+    cone: Literal["pyramidal", "elliptic"] = Field(
+        "pyramidal", description="friction cone (elliptic: raise solver_iterations to ~20)"
+    )
+    impratio: float = _f(1.0, 10.0, "-", 1.0, "frictional-to-normal impedance ratio")
     modules: ModuleSwitches = Field(default_factory=ModuleSwitches)
 
 

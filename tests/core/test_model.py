@@ -277,6 +277,33 @@ def test_box_resting_on_platform_edge(sim_small, mjx_step):
     assert len(dists) == 4 and min(dists) > -0.005  # no phantom deep contact
 
 
+def test_elliptic_cone_builds_records_and_agrees_with_c(small_spec_data, mjx_step):
+    # the opt-in elliptic friction cone (BENCHMARKS "Grip creep and the friction cone"): the
+    # built model carries it, the settings record it, and MJX steps it as MuJoCo C does
+    from mujoco import mjx
+
+    ex = {**small_spec_data["execution"], "cone": "elliptic", "impratio": 2.0,
+          "solver_iterations": 20, "ls_iterations": 20}  # fmt: skip
+    sim = build(parse_spec({**small_spec_data, "execution": ex}))
+    m = sim.mj_model
+    assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.impratio == 2.0
+    st = sim.settings
+    assert (st["cone"], st["impratio"], st["iterations"]) == ("elliptic", 2.0, 20)
+    assert build(parse_spec(small_spec_data)).settings["cone"] == "pyramidal"
+    d = _stand_data(sim)
+    d.ctrl[[0, 20, 26]] = (15.0, 5.0, 5.0)
+    dx = mjx.put_data(m, d)
+    err_q = 0.0
+    for _ in range(N_AGREE_STEPS):
+        dx = mjx_step(sim.mjx_model, dx)
+        mujoco.mj_step(m, d)
+        err_q = max(err_q, float(np.abs(np.asarray(dx.qpos) - d.qpos).max()))
+    assert err_q < QPOS_TOL, err_q
+    bad = {**small_spec_data, "execution": {**ex, "cone": "round"}}
+    with pytest.raises(ValueError, match="cone"):
+        parse_spec(bad)
+
+
 def test_variants_share_one_compiled_graph(sim_small, small_spec_data):
     # a 5th-percentile woman, a bigger box and a higher platform: same scene structure, so
     # the jitted function must not retrace (workers reuse compiled graphs across jobs)
