@@ -1,6 +1,6 @@
 """Forward-only physics throughput of the nominal scene: MJX at several batch sizes vs MuJoCo C.
 
-Usage: python bench/bench_physics.py [--batches 1,64,512,4096] [--steps 100] [--json OUT]
+Usage: python bench/bench_physics.py [--batches 1,64,512,4096] [--steps 100] [--json OUT] [--spec S]
     [--variants upstream-solver,no-contact,iter1 --variant-batch 4096]
 Prints one JSON record per configuration (device, batch, steps/s, compile s, active contacts).
 Variants are diagnostics only (why a batch runs at the speed it does), never product settings:
@@ -117,8 +117,9 @@ def main() -> None:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--variants", default="", help="diagnostic variants, comma list")
     ap.add_argument("--variant-batch", type=int, default=4096)
+    ap.add_argument("--spec", type=Path, default=ROOT / "examples" / "lift_carry_place.yaml")
     a = ap.parse_args()
-    sim = build(load_spec(ROOT / "examples" / "lift_carry_place.yaml"))
+    sim = build(load_spec(a.spec))
     dev = jax.devices()[0]
     meta = {
         "device": f"{dev.platform}:{getattr(dev, 'device_kind', '')}",
@@ -129,6 +130,8 @@ def main() -> None:
         "nv": sim.mj_model.nv,
         "ncon_pairs": sim.mj_model.npair,
         "timestep_s": sim.mj_model.opt.timestep,
+        "cone": sim.settings["cone"],
+        "iterations": sim.mj_model.opt.iterations,
     }
     rows = [dict(meta, **bench_c(sim, a.steps * 10))]
     print(json.dumps(rows[-1]), flush=True)
