@@ -215,6 +215,7 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         "solref": [timeconst_s, 1.0],
         "solimp": list(SOLIMP),
         "impratio": float(m.opt.impratio),
+        "balance_gain": spec.execution.balance_gain,
         "friction": {f"{p.geom1}/{p.geom2}": p.friction for p in pairs},
         "armature_kgm2": ARMATURE_KGM2,
         "ankle_armature_kgm2": ANKLE_ARMATURE_KGM2_PER_KG * mass_kg,

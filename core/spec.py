@@ -248,6 +248,9 @@ class ExecutionSpec(_Strict):
         "pyramidal", description="friction cone (elliptic: raise solver_iterations to ~20)"
     )
     impratio: float = _f(1.0, 10.0, "-", 1.0, "frictional-to-normal impedance ratio")
+    # Stance-leg balance (core.execute.balance): the feet in contact carry balance_gain × the
+    # root PD beyond the residual bound. 0 = off (the paper's law).
+    balance_gain: float = _f(0.0, 20.0, "-", 0.0, "stance-leg balance gain (0 = off)")
     modules: ModuleSwitches = Field(default_factory=ModuleSwitches)
 
 

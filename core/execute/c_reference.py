@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from core.execute.balance import BALANCE_FORCE_CAP_BW, foot_torques_c
+
 
 @dataclass(frozen=True)
 class Gains:
@@ -28,6 +30,9 @@ class Gains:
     residual_limit: np.ndarray  # (6,)
     root_kp: np.ndarray  # (6,)
     root_kd: np.ndarray  # (6,)
+    balance_gain: float = 0.0  # execution.balance_gain (core.execute.balance); 0 = off
+    body_weight_n: float = 0.0
+    foot_site_ids: tuple[int, ...] = ()
 
     @classmethod
     def from_sim_arrays(cls, sa) -> Gains:
@@ -46,7 +51,8 @@ class Gains:
         inertia = np.array([sim.body_mass_kg] * 3 + [ROOT_INERTIA_KGM2] * 3)
         root_kd = 2.0 * np.sqrt(root_kp * inertia)
         return cls(f(sim.kp), f(sim.kd), f(sim.torque_limit), f(sim.residual_limit), root_kp,
-                   root_kd)  # fmt: skip
+                   root_kd, float(sim.spec.execution.balance_gain), sim.body_mass_kg * 9.81,
+                   tuple(int(i) for i in sim.keypoint_site_ids[:2]))  # fmt: skip
 
 
 def _quat_err_local(q: np.ndarray, q_hat: np.ndarray) -> np.ndarray:
@@ -95,9 +101,14 @@ def rollout_c(
             qd = d.qvel[hinge_dadr]
             fb = g.kp * (tgt - d.qpos[hinge_qadr]) + g.kd * (qd_hat - qd)
             lo, hi = (-g.torque_limit, g.torque_limit) if hinge_bounds is None else hinge_bounds[k]
+            pd = root_pd(g, d, q_hat[k + 1])
+            res = np.clip(tau_ff[k, n_h:] + pd, -g.residual_limit, g.residual_limit)
+            if g.balance_gain > 0:
+                want = g.balance_gain * pd - (res - tau_ff[k, n_h:])
+                cap = BALANCE_FORCE_CAP_BW * g.body_weight_n
+                want[:3] = np.clip(want[:3], -cap, cap)
+                fb = fb + foot_torques_c(m, d, g.foot_site_ids, hinge_dadr, want)
             u = np.clip(tau_ff[k, :n_h] + fb, lo, hi)
-            res = np.clip(tau_ff[k, n_h:] + root_pd(g, d, q_hat[k + 1]), -g.residual_limit,
-                          g.residual_limit)  # fmt: skip
             d.ctrl[:] = np.concatenate([u + g.kd * qd, res])  # the model integrates -kd q̇
             mujoco.mj_step(m, d)
             taus[k] += np.concatenate([u, res]) / substeps

@@ -51,6 +51,7 @@ class Layout:
     object_support_slots: tuple[int, ...]  # object vs pickup/platform/obstacles
     grip_slots: tuple[int, ...]  # palms vs object
     ncon: int
+    balance_gain: float = 0.0  # execution.balance_gain (static: 0 keeps the law's graph as it was)
 
     def key(self) -> tuple:
         """Hashable identity of the shape (for in-process caches of compiled functions)."""
@@ -190,6 +191,7 @@ def make_layout(sim: Any, d_stand: Any = None) -> Layout:
         object_support_slots=groups["object_support_slots"],
         grip_slots=groups["grip_slots"],
         ncon=int(geom_pairs.shape[0]),
+        balance_gain=float(sim.spec.execution.balance_gain),
     )
 
 

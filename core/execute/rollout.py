@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
+from core.execute.balance import cap_demand, foot_torques
 from core.execute.frames import frame_facts
 from core.execute.layout import N_HINGE, DraftArrays, Layout, SimArrays
 
@@ -76,7 +77,9 @@ def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps, dt_s):
     ctrl-clamped by MuJoCo; the law clips u). Measured on the nominal draft: with the damping
     outside the strength budget (the old law), shoulders lagged the reach by 0.6 rad while
     saturated (kd·q̂̇ alone exceeded their strength); with it inside, 0.03-0.06 rad.
-    The root residual = clip(τ̄_ff,root + Δτ_root + root PD toward q1's root, ±bound).
+    The root residual = clip(τ̄_ff,root + Δτ_root + root PD toward q1's root, ±bound). With
+    execution.balance_gain G > 0 the feet in contact add G × root PD beyond that bound
+    (core.execute.balance) to the hinge torques, inside the same strength clip.
     The S steps are a lax.scan: the graph (and its compile) holds one mjx.step whatever S.
     Session 5 measured the scan form at S = 2 against a Python loop: bit-identical gradient,
     compile 260 vs 230 s; at S = 8 (the default since session 6) a loop would hold 8 copies."""
@@ -90,9 +93,13 @@ def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps, dt_s):
         q_tgt = q0[hq] + frac * (q1[hq] - q0[hq])
         qd = d.qvel[hv]
         fb = alpha * sa.kp * (q_tgt - d.qpos[hq]) + kd * (qd_hat - qd)
+        pd = root_pd(sa, d, q1[0:7])
+        res_ff = tau_ff[N_HINGE:] + dtau[N_HINGE:]
+        res = jnp.clip(res_ff + pd, -sa.residual_limit, sa.residual_limit)
+        if lay.balance_gain > 0:  # static: off (0) leaves the graph as it was
+            want = cap_demand(lay.balance_gain * pd - (res - res_ff), sa.body_weight_n)
+            fb = fb + foot_torques(lay, sa, m_k, d, want)
         u = jnp.clip(tau_ff[:N_HINGE] + dtau[:N_HINGE] + fb, -sa.torque_limit, sa.torque_limit)
-        res = jnp.clip(tau_ff[N_HINGE:] + dtau[N_HINGE:] + root_pd(sa, d, q1[0:7]),
-                       -sa.residual_limit, sa.residual_limit)  # fmt: skip
         ctrl = jnp.concatenate([u + kd * qd, res])
         d = _as_dtypes(mjx.step(m_k, d.replace(ctrl=ctrl)), d)
         power = power + jnp.sum(jax.nn.relu(u * d.qvel[hv]))
