@@ -165,3 +165,41 @@ def test_vmapped_solver_gradient_with_an_early_converged_element_is_per_element(
     xs = jnp.array([5.0, 1.0])
     np.testing.assert_allclose(jax.vmap(jax.grad(f))(xs), [jax.grad(f)(x) for x in xs])
     np.testing.assert_allclose(jax.vmap(jax.grad(f))(xs), [0.125, 1.0])
+
+
+def _elliptic_step_value_and_grad(small_spec_data):
+    from core.model import build
+    from core.spec import parse_spec
+
+    ex = {**small_spec_data["execution"], "cone": "elliptic", "impratio": 2.0,
+          "solver_iterations": 4, "ls_iterations": 4}  # fmt: skip
+    sim = build(parse_spec({**small_spec_data, "execution": ex}))
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    d.qpos[:] = sim.qpos_stand
+    mujoco.mj_forward(m, d)
+    d0 = mjx.put_data(m, d)
+    z_obj = sim.object_qpos_adr + 2
+
+    def f(u):
+        dd = mjx.step(sim.mjx_model, d0.replace(ctrl=u))
+        return dd.qpos[2] + dd.qpos[z_obj]
+
+    v, g = jax.jit(jax.value_and_grad(f))(jnp.zeros(m.nu, jnp.float32))
+    return float(v), np.asarray(g)
+
+
+def test_elliptic_line_search_gradient_is_finite_and_needs_the_patch(small_spec_data):
+    # feet and box at rest: upstream's line search evaluates its middle-zone terms with t and
+    # tsqr bumped to 1e-15 and masks them afterwards; the backward pass then overflows
+    # (measured: 0 % finite entries through one step; bench/diag_elliptic_grad.py)
+    assert solver._LSPoint.__dict__["create"].__func__ is mjx_patches.ls_point_create
+    v, g = _elliptic_step_value_and_grad(small_spec_data)
+    assert np.isfinite(g).all() and np.abs(g).max() > 0
+    solver._LSPoint.create = mjx_patches._ORIG_LSP_CREATE
+    try:
+        v_up, g_up = _elliptic_step_value_and_grad(small_spec_data)
+    finally:
+        solver._LSPoint.create = classmethod(mjx_patches.ls_point_create)
+    assert not np.isfinite(g_up).all()
+    assert v == pytest.approx(v_up, abs=1e-6)  # the same forward pass
