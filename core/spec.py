@@ -243,14 +243,11 @@ class ExecutionSpec(_Strict):
     # it sank 6-20 cm below the draft over the carry and left the hands at frame 187. Elliptic
     # kept it within ~5 cm and in hand to 231 (BENCHMARKS "Grip creep and the friction cone"),
     # but needs ~20 Newton iterations (solver_iterations) at impratio 2: at 4-10 the solve
-    # diverges; impratio 1 ran at 10. Forward only for now: MJX 3.17's elliptic solver gives
-    # non-finite reverse-mode gradients (0 % finite entries through 20 steps from the stand pose;
-    # its line search and cone Hessian divide by the tangential force's norm, clamped at 1e-15),
-    # so every BPTT update is skipped (and counted) on an elliptic model.
+    # diverges; impratio 1 ran at 10. Its BPTT gradients need core.mjx_patches' third patch
+    # (MJX 3.17's elliptic line search overflowed float32 in the backward pass: 0 % finite).
     cone: Literal["pyramidal", "elliptic"] = Field(
         "pyramidal",
-        description="friction cone (elliptic: raise solver_iterations to ~20; its BPTT gradients"
-        " are not finite in MJX 3.17, so gradient updates are skipped)",
+        description="friction cone (elliptic: raise solver_iterations to ~20)",
     )
     impratio: float = _f(1.0, 10.0, "-", 1.0, "frictional-to-normal impedance ratio")
     # Stance-leg balance (core.execute.balance): the feet in contact carry balance_gain × the

@@ -4,9 +4,9 @@
 # feed-forward + PD law alone then runs to the horizon without a fall or a drop (MJX: timeout,
 # box 0.20 m short of the goal); the default example fails by object_drop at frame ~205.
 # Each physics step costs ~3x the default's (BENCHMARKS "Grip creep and the friction cone").
-# Forward only for now: MJX 3.17's elliptic solver gives non-finite BPTT gradients, so the
-# exechoi method skips (and counts) every update. The figures above are the ID feed-forward +
-# PD law with no optimisation: `bench/diag_execution.py --spec THIS [--mjx]`.
+# The figures above are the ID feed-forward + PD law with no optimisation:
+# `bench/diag_execution.py --spec THIS [--mjx]`. BPTT through the elliptic cone needs
+# core.mjx_patches' third patch (session 7).
 name: nominal lift-carry-place, elliptic cone + stance balance
 worker: {sex: male, percentile: 50}          # or {stature_m: 1.76, mass_kg: 86}
 object: {size_m: [0.30, 0.32, 0.30], mass_kg: 15.0, friction: 0.9}
