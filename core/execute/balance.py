@@ -23,17 +23,18 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
+from core.execute.init_ff import RIDGE_FORCE, RIDGE_MOMENT
 from core.execute.layout import Layout, SimArrays
 
 BALANCE_FORCE_CAP_BW = 0.3  # per-axis cap of the demanded force (× body weight; 250 N at 86 kg)
-RIDGE_FORCE = 1e-6  # per N² (as core.execute.init_ff)
-RIDGE_MOMENT = 1e-3  # per (N·m)²: foot moments cost more than forces
 
 
-def cap_demand(want: jax.Array, body_weight_n: jax.Array) -> jax.Array:
-    """Clip the demand's force components to ±BALANCE_FORCE_CAP_BW · body weight."""
+def demand(gain, pd, res, res_ff, body_weight_n, xp=jnp):
+    """(6,) what the feet must add: gain × root PD less what the residual delivered
+    (res − res_ff), its force clipped to ±BALANCE_FORCE_CAP_BW · body weight. xp: jnp or np."""
+    want = gain * pd - (res - res_ff)
     cap = BALANCE_FORCE_CAP_BW * body_weight_n
-    return jnp.concatenate([jnp.clip(want[:3], -cap, cap), want[3:]])
+    return xp.concatenate([xp.clip(want[:3], -cap, cap), want[3:]])
 
 
 def foot_torques(lay: Layout, sa: SimArrays, m: Any, d: Any, want: jax.Array) -> jax.Array:
@@ -71,9 +72,9 @@ def foot_torques_c(m: Any, d: Any, foot_site_ids: tuple[int, ...], hinge_dof_adr
 
     cols = []
     jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    con = d.contact[: d.ncon]
     for site in foot_site_ids:
         body = m.site_bodyid[site]
-        con = d.contact[: d.ncon]
         on = any(
             (m.geom_bodyid[c.geom1] == body or m.geom_bodyid[c.geom2] == body) and c.dist < 0
             for c in con

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from core.execute.balance import BALANCE_FORCE_CAP_BW, foot_torques_c
+from core.execute.balance import demand, foot_torques_c
 
 
 @dataclass(frozen=True)
@@ -104,9 +104,7 @@ def rollout_c(
             pd = root_pd(g, d, q_hat[k + 1])
             res = np.clip(tau_ff[k, n_h:] + pd, -g.residual_limit, g.residual_limit)
             if g.balance_gain > 0:
-                want = g.balance_gain * pd - (res - tau_ff[k, n_h:])
-                cap = BALANCE_FORCE_CAP_BW * g.body_weight_n
-                want[:3] = np.clip(want[:3], -cap, cap)
+                want = demand(g.balance_gain, pd, res, tau_ff[k, n_h:], g.body_weight_n, np)
                 fb = fb + foot_torques_c(m, d, g.foot_site_ids, hinge_dadr, want)
             u = np.clip(tau_ff[k, :n_h] + fb, lo, hi)
             d.ctrl[:] = np.concatenate([u + g.kd * qd, res])  # the model integrates -kd q̇

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from core.execute.balance import cap_demand, foot_torques
+from core.execute.balance import demand, foot_torques
 from core.execute.frames import frame_facts
 from core.execute.layout import N_HINGE, DraftArrays, Layout, SimArrays
 
@@ -97,7 +97,7 @@ def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps, dt_s):
         res_ff = tau_ff[N_HINGE:] + dtau[N_HINGE:]
         res = jnp.clip(res_ff + pd, -sa.residual_limit, sa.residual_limit)
         if lay.balance_gain > 0:  # static: off (0) leaves the graph as it was
-            want = cap_demand(lay.balance_gain * pd - (res - res_ff), sa.body_weight_n)
+            want = demand(lay.balance_gain, pd, res, res_ff, sa.body_weight_n)
             fb = fb + foot_torques(lay, sa, m_k, d, want)
         u = jnp.clip(tau_ff[:N_HINGE] + dtau[:N_HINGE] + fb, -sa.torque_limit, sa.torque_limit)
         ctrl = jnp.concatenate([u + kd * qd, res])
