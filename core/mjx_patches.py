@@ -186,7 +186,7 @@ _ORIG_LSP_CREATE = solver._LSPoint.__dict__["create"]
 
 
 def apply() -> None:
-    """Install both patches (idempotent); PatchError if mjx is not the pinned version."""
+    """Install the three patches (idempotent); PatchError if mjx is not the pinned version."""
     global _applied
     if _applied:
         return

@@ -185,7 +185,7 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
     info = add_humanoid(spec_mj, stature_m, mass_kg, spec.worker.sex)
     add_scene(spec_mj, spec.scene, spec.object, base_dir)
     timeconst_s = max(BASE_TIMECONST_S, 2.0 * timestep_s)
-    pairs = contact_pairs(spec.scene, spec.object)
+    pairs = contact_pairs(spec.scene, spec.object, spec.execution.grip_torsion_m)
     add_contact_pairs(spec_mj, pairs, (timeconst_s, 1.0), SOLIMP)
     torque_limit = torque_limits_nm(mass_kg)
     weight_n = mass_kg * GRAVITY_M_S2
@@ -211,7 +211,10 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         "iterations": spec.execution.solver_iterations,
         "ls_iterations": spec.execution.ls_iterations,
         "cone": spec.execution.cone,
-        "condim": 3,
+        "condim": 3,  # every pair but the palm-object ones when grip_torsion_m > 0 (condim 4)
+        "grip_torsion_m": spec.execution.grip_torsion_m,
+        "grip_condim": 4 if spec.execution.grip_torsion_m > 0 else 3,
+        "root_velocity_target": spec.execution.root_velocity_target,
         "solref": [timeconst_s, 1.0],
         "solimp": list(SOLIMP),
         "impratio": float(m.opt.impratio),
@@ -226,7 +229,11 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
             "zeta_knee": KNEE_DAMPING_RATIO,
             "kp_h_over_kd": PD_KP_H_OVER_KD,
         },
-        "mjx_patches": ["closest_segment_point_plane_guard", "solver_fixed_scan"],
+        "mjx_patches": [
+            "closest_segment_point_plane_guard",
+            "solver_fixed_scan",
+            "elliptic_ls_point_safe_denominators",
+        ],
         "mujoco": mujoco.__version__,
     }
     return SimModel(

@@ -253,6 +253,18 @@ class ExecutionSpec(_Strict):
     # Stance-leg balance (core.execute.balance): the feet in contact carry balance_gain × the
     # root PD beyond the residual bound. 0 = off (the paper's law).
     balance_gain: float = _f(0.0, 20.0, "-", 0.0, "stance-leg balance gain (0 = off)")
+    # Torsional friction of the palm–object contacts (condim 4 when > 0): how hard a palm resists
+    # the box turning about the palm's normal. A flat hand's pad and fingers span ~17 x 8 cm, so
+    # mu x the mean lever of the patch is ~0.05-0.08 m. With condim 3 (0, the default) the
+    # two-palm grip is a pivot: on the nominal draft the box turned 65 deg in the hands during
+    # the place and lay on its side (BENCHMARKS "The first nominal success (session 8)").
+    grip_torsion_m: float = _f(0.0, 0.2, "m", 0.0, "palm-object torsional friction (0 = condim 3)")
+    # The root residual's PD damps toward the draft's root velocity (true) or toward rest (false,
+    # the default): at rest-damping the residual pulls back a walking pelvis by kd x speed
+    # (340 N at 0.4 m/s, 8 x the 5 % BW bound), so it sits at its bound through the walk.
+    root_velocity_target: bool = Field(
+        False, description="root residual PD tracks the draft's root velocity (else damps to rest)"
+    )
     modules: ModuleSwitches = Field(default_factory=ModuleSwitches)
 
 

@@ -4,7 +4,8 @@ Same law, same model: per control step k and substep s,
   u = clip(τ̄_ff[k] + α·(kp·(q̂_k + s/S (q̂_{k+1} − q̂_k) − q) + kd·(q̂̇ − q̇)), ±strength)
 (the muscle torque, damping included, within the strength limit), applied as ctrl = u + α·kd·q̇
 because the model integrates the damping −α·kd·q̇ implicitly (dof_damping); the root residual
-= clip(τ̄_ff,root + root PD, ±bound). Used as the speed
+= clip(τ̄_ff,root + root PD, ±bound) (damped toward rest, or toward the draft's root velocity
+with execution.root_velocity_target). Used as the speed
 reference of the MJX rollout (bench/) and for fast what-if diagnostics of a draft (no JAX
 compile). Not differentiable.
 """
@@ -18,6 +19,7 @@ import mujoco
 import numpy as np
 
 from core.execute.balance import demand, foot_torques_c
+from core.execute.rollout import _quat_err_local, root_velocity
 
 
 @dataclass(frozen=True)
@@ -33,6 +35,7 @@ class Gains:
     balance_gain: float = 0.0  # execution.balance_gain (core.execute.balance); 0 = off
     body_weight_n: float = 0.0
     foot_site_ids: tuple[int, ...] = ()
+    root_velocity_target: bool = False  # execution.root_velocity_target
 
     @classmethod
     def from_sim_arrays(cls, sa) -> Gains:
@@ -52,18 +55,16 @@ class Gains:
         root_kd = 2.0 * np.sqrt(root_kp * inertia)
         return cls(f(sim.kp), f(sim.kd), f(sim.torque_limit), f(sim.residual_limit), root_kp,
                    root_kd, float(sim.spec.execution.balance_gain), sim.body_mass_kg * 9.81,
-                   tuple(int(i) for i in sim.keypoint_site_ids[:2]))  # fmt: skip
+                   tuple(int(i) for i in sim.keypoint_site_ids[:2]),
+                   bool(sim.spec.execution.root_velocity_target))  # fmt: skip
 
 
-def _quat_err_local(q: np.ndarray, q_hat: np.ndarray) -> np.ndarray:
-    w = q[0] * q_hat[0] + q[1:] @ q_hat[1:]
-    v = q[0] * q_hat[1:] - q_hat[0] * q[1:] - np.cross(q[1:], q_hat[1:])
-    return 2.0 * np.sign(w + 1e-12) * v
-
-
-def root_pd(g: Gains, d: mujoco.MjData, root_hat: np.ndarray) -> np.ndarray:
-    err = np.concatenate([root_hat[0:3] - d.qpos[0:3], _quat_err_local(d.qpos[3:7], root_hat[3:7])])
-    return g.root_kp * err - g.root_kd * d.qvel[0:6]
+def root_pd(g: Gains, d: mujoco.MjData, root_hat: np.ndarray, vel_hat=None) -> np.ndarray:
+    err = np.concatenate(
+        [root_hat[0:3] - d.qpos[0:3], _quat_err_local(d.qpos[3:7], root_hat[3:7], np)]
+    )
+    v = d.qvel[0:6] if vel_hat is None else d.qvel[0:6] - vel_hat
+    return g.root_kp * err - g.root_kd * v
 
 
 def rollout_c(
@@ -94,14 +95,16 @@ def rollout_c(
     taus = np.zeros((h, m.nu))
     qpos[0], qvel[0] = d.qpos, d.qvel
     for k in range(h):
-        qd_hat = (q_hat[k + 1, hinge_qadr] - q_hat[k, hinge_qadr]) / (m.opt.timestep * substeps)
+        dt_s = m.opt.timestep * substeps
+        qd_hat = (q_hat[k + 1, hinge_qadr] - q_hat[k, hinge_qadr]) / dt_s
+        vel = root_velocity(q_hat[k], q_hat[k + 1], dt_s, np) if g.root_velocity_target else None
         for s in range(substeps):
             tgt = q_hat[k, hinge_qadr] + (s / substeps) * (q_hat[k + 1, hinge_qadr]
                                                            - q_hat[k, hinge_qadr])  # fmt: skip
             qd = d.qvel[hinge_dadr]
             fb = g.kp * (tgt - d.qpos[hinge_qadr]) + g.kd * (qd_hat - qd)
             lo, hi = (-g.torque_limit, g.torque_limit) if hinge_bounds is None else hinge_bounds[k]
-            pd = root_pd(g, d, q_hat[k + 1])
+            pd = root_pd(g, d, q_hat[k + 1], vel)
             res = np.clip(tau_ff[k, n_h:] + pd, -g.residual_limit, g.residual_limit)
             if g.balance_gain > 0:
                 want = demand(g.balance_gain, pd, res, tau_ff[k, n_h:], g.body_weight_n, np)

@@ -52,6 +52,7 @@ class Layout:
     grip_slots: tuple[int, ...]  # palms vs object
     ncon: int
     balance_gain: float = 0.0  # execution.balance_gain (static: 0 keeps the law's graph as it was)
+    root_velocity_target: bool = False  # execution.root_velocity_target (static, as above)
 
     def key(self) -> tuple:
         """Hashable identity of the shape (for in-process caches of compiled functions)."""
@@ -192,6 +193,7 @@ def make_layout(sim: Any, d_stand: Any = None) -> Layout:
         grip_slots=groups["grip_slots"],
         ncon=int(geom_pairs.shape[0]),
         balance_gain=float(sim.spec.execution.balance_gain),
+        root_velocity_target=bool(sim.spec.execution.root_velocity_target),
     )
 
 

@@ -49,22 +49,31 @@ def observation(lay: Layout, d: Any, draft_k: dict[str, jax.Array]) -> dict[str,
     }
 
 
-def _quat_err_local(q: jax.Array, q_hat: jax.Array) -> jax.Array:
-    """Rotation vector (rad, in q's frame) taking orientation q to q_hat (wxyz)."""
+def _quat_err_local(q: jax.Array, q_hat: jax.Array, xp=jnp) -> jax.Array:
+    """Rotation vector (rad, in q's frame) taking orientation q to q_hat (wxyz). xp: jnp or np."""
     w1, v1 = q[0], q[1:]
     w2, v2 = q_hat[0], q_hat[1:]
     # conj(q) ⊗ q_hat
-    w = w1 * w2 + jnp.dot(v1, v2)
-    v = w1 * v2 - w2 * v1 - jnp.cross(v1, v2)
-    return 2.0 * jnp.sign(w + 1e-12) * v
+    w = w1 * w2 + xp.dot(v1, v2)
+    v = w1 * v2 - w2 * v1 - xp.cross(v1, v2)
+    return 2.0 * xp.sign(w + 1e-12) * v
 
 
-def root_pd(sa: SimArrays, d: Any, root_hat: jax.Array) -> jax.Array:
-    """(6,) residual feedback on the root pose: world-frame force, body-frame moment."""
+def root_velocity(q0: jax.Array, q1: jax.Array, dt_s: float, xp=jnp) -> jax.Array:
+    """(6,) the draft's root velocity over one control step, in qvel's frames: world linear,
+    body angular (rotation vector from q0's to q1's orientation, in q0's frame, over dt)."""
+    rot = _quat_err_local(q0[3:7], q1[3:7], xp)
+    return xp.concatenate([q1[0:3] - q0[0:3], rot]) / dt_s
+
+
+def root_pd(sa: SimArrays, d: Any, root_hat: jax.Array, vel_hat: jax.Array | None = None):
+    """(6,) residual feedback on the root pose: world-frame force, body-frame moment. The
+    damping acts on qvel − vel_hat (vel_hat None: toward rest, the default law)."""
     err = jnp.concatenate(
         [root_hat[0:3] - d.qpos[0:3], _quat_err_local(d.qpos[3:7], root_hat[3:7])]
     )
-    return sa.root_kp * err - sa.root_kd * d.qvel[0:6]
+    v = d.qvel[0:6] if vel_hat is None else d.qvel[0:6] - vel_hat
+    return sa.root_kp * err - sa.root_kd * v
 
 
 def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps, dt_s):
@@ -77,7 +86,9 @@ def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps, dt_s):
     ctrl-clamped by MuJoCo; the law clips u). Measured on the nominal draft: with the damping
     outside the strength budget (the old law), shoulders lagged the reach by 0.6 rad while
     saturated (kd·q̂̇ alone exceeded their strength); with it inside, 0.03-0.06 rad.
-    The root residual = clip(τ̄_ff,root + Δτ_root + root PD toward q1's root, ±bound). With
+    The root residual = clip(τ̄_ff,root + Δτ_root + root PD toward q1's root, ±bound), its
+    damping toward rest or, with execution.root_velocity_target, toward the draft's root
+    velocity over the step (core.execute.rollout.root_velocity). With
     execution.balance_gain G > 0 the feet in contact add G × root PD beyond that bound
     (core.execute.balance) to the hinge torques, inside the same strength clip.
     The S steps are a lax.scan: the graph (and its compile) holds one mjx.step whatever S.
@@ -87,13 +98,14 @@ def _substeps(lay, sa, m_k, d, tau_ff, dtau, alpha, q0, q1, substeps, dt_s):
     hv = np.asarray(lay.hinge_dof_adr)
     qd_hat = (q1[hq] - q0[hq]) / dt_s
     kd = alpha * sa.kd
+    root_vel = root_velocity(q0, q1, dt_s) if lay.root_velocity_target else None
 
     def one(carry, frac):  # one physics step at share `frac` of the control step
         d, tau_sum, power = carry
         q_tgt = q0[hq] + frac * (q1[hq] - q0[hq])
         qd = d.qvel[hv]
         fb = alpha * sa.kp * (q_tgt - d.qpos[hq]) + kd * (qd_hat - qd)
-        pd = root_pd(sa, d, q1[0:7])
+        pd = root_pd(sa, d, q1[0:7], root_vel)
         res_ff = tau_ff[N_HINGE:] + dtau[N_HINGE:]
         res = jnp.clip(res_ff + pd, -sa.residual_limit, sa.residual_limit)
         if lay.balance_gain > 0:  # static: off (0) leaves the graph as it was

@@ -15,6 +15,7 @@ from core.spec import BoxObstacle, ObjectSpec, SceneSpec, SurfaceSpec
 
 MIN_SLAB_HALF_M = 0.005  # a surface at height 0 is still a thin box
 OBJECT_CONDIM = 3
+TORSION_CONDIM = 4  # sliding + torsional friction (ExecutionSpec.grip_torsion_m)
 
 
 @dataclass(frozen=True)
@@ -25,6 +26,7 @@ class ContactPair:
     geom2: str
     friction: float
     friction_source: str
+    torsion_m: float = 0.0  # torsional friction (m); > 0 makes the pair condim 4
 
 
 def solid_box_inertia(mass_kg: float, size_m) -> tuple[float, float, float]:
@@ -114,16 +116,20 @@ def add_scene(
     return names
 
 
-def contact_pairs(scene: SceneSpec, obj: ObjectSpec) -> list[ContactPair]:
+def contact_pairs(scene: SceneSpec, obj: ObjectSpec, grip_torsion_m: float = 0.0) -> list[ContactPair]:
     """The explicit pairs (self-collision and everything else off).
 
     Friction rule: a pair takes the coefficient of the spec surface that limits it: body parts
     on the floor use scene.floor_friction; palms on the object and the object on the pick-up
     surface / platform use object.friction; the object on the floor uses the smaller of the two.
-    Body–obstacle clearance is a signed-distance penalty in the losses, not a contact."""
+    Body–obstacle clearance is a signed-distance penalty in the losses, not a contact.
+    `grip_torsion_m` > 0 gives the palm–object pairs torsional friction (condim 4)."""
     mu_f, mu_o = scene.floor_friction, obj.friction
     pairs = [ContactPair(g, "floor", mu_f, "scene.floor_friction") for g in SOLE_GEOMS]
-    pairs += [ContactPair(f"{s}_palm_geom", "object_geom", mu_o, "object.friction") for s in "lr"]
+    pairs += [
+        ContactPair(f"{s}_palm_geom", "object_geom", mu_o, "object.friction", grip_torsion_m)
+        for s in "lr"
+    ]
     pairs += [
         ContactPair("object_geom", "pickup", mu_o, "object.friction"),
         ContactPair("object_geom", "platform", mu_o, "object.friction"),
@@ -142,8 +148,8 @@ def add_contact_pairs(spec: mujoco.MjSpec, pairs: list[ContactPair], solref, sol
             name=f"{p.geom1}__{p.geom2}",
             geomname1=p.geom1,
             geomname2=p.geom2,
-            condim=OBJECT_CONDIM,
-            friction=[p.friction, p.friction, 0.005, 0.0001, 0.0001],
+            condim=TORSION_CONDIM if p.torsion_m > 0 else OBJECT_CONDIM,
+            friction=[p.friction, p.friction, p.torsion_m or 0.005, 0.0001, 0.0001],
             solref=list(solref),
             solimp=list(solimp),
         )
