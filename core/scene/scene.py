@@ -116,7 +116,9 @@ def add_scene(
     return names
 
 
-def contact_pairs(scene: SceneSpec, obj: ObjectSpec, grip_torsion_m: float = 0.0) -> list[ContactPair]:
+def contact_pairs(
+    scene: SceneSpec, obj: ObjectSpec, grip_torsion_m: float = 0.0
+) -> list[ContactPair]:
     """The explicit pairs (self-collision and everything else off).
 
     Friction rule: a pair takes the coefficient of the spec surface that limits it: body parts
