@@ -9,7 +9,8 @@ and the success frame (object within 5 cm / 10 deg of the goal for 20 frames). -
 the per-frame grip table (GripProbe), --mjx adds the product's MJX forward rollout of the same
 law scored by core.metrics, --elliptic is a what-if on the C model's friction cone.
 
-Usage: python bench/diag_execution.py [--spec SPEC] [--bound BW] [--no-ff] [--json OUT] [--frames]
+Usage: python bench/diag_execution.py [--spec SPEC] [--bound BW] [--set KEY=VALUE ...] [--no-ff]
+       [--json OUT] [--frames]
        [--grip] [--mjx] [--elliptic IMPRATIO] [--penetration M] [--grip-safety X]
        [--flat-wrist SCALE [--flat-extra DEG]] [--wrist-kp SCALE] [--mass KG]
 """
@@ -49,6 +50,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spec", default=str(ROOT / "examples" / "lift_carry_place.yaml"))
     ap.add_argument("--bound", type=float, help="override execution.residual_bound_bw")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override an execution field, e.g. --set grip_torsion_m=0.06 (repeatable)",
+    )
     ap.add_argument("--mass", type=float, help="what-if: override object.mass_kg")
     ap.add_argument(
         "--wrist-kp",
@@ -123,8 +131,16 @@ def main() -> None:
 
     spec = load_spec(a.spec)
     if a.bound is not None:
-        ex = spec.execution.model_copy(update={"residual_bound_bw": a.bound})
-        spec = spec.model_copy(update={"execution": ex})
+        a.set.append(f"residual_bound_bw={a.bound}")
+    if a.set:  # validated like any spec: a bad key or value exits with pydantic's message
+        import yaml
+
+        from core.spec import parse_spec
+
+        kv = dict(item.split("=", 1) for item in a.set)
+        ex = dict(spec.execution.model_dump(mode="json"),
+                  **{k: yaml.safe_load(v) for k, v in kv.items()})  # fmt: skip
+        spec = parse_spec({**spec.model_dump(mode="json"), "execution": ex})
     if a.mass is not None:
         spec = spec.model_copy(
             update={"object": spec.object.model_copy(update={"mass_kg": a.mass})}
@@ -142,6 +158,8 @@ def main() -> None:
     sim = build(spec)
     m = sim.mj_model
     key = hashlib.sha1(Path(a.spec).read_bytes()).hexdigest()[:8]
+    # --set changes the model (contacts) and the law, not the draft: it keys the ff cache only
+    fset = hashlib.sha1(" ".join(sorted(a.set)).encode()).hexdigest()[:6] if a.set else ""
     if a.mass is not None:
         key += f"_m{a.mass:g}"
     dkey = f"{key}_{_code_hash('core/draft', 'core/body', 'core/scene')}"
@@ -152,7 +170,7 @@ def main() -> None:
     draft = _cached(Path(f"/tmp/exechoi_draft_{dkey}.pkl"), lambda: make_draft(sim))
     draft_s = time.perf_counter() - t0
     fkey = f"{dkey}_{hashlib.sha1((ROOT / 'core/execute/init_ff.py').read_bytes()).hexdigest()[:8]}"
-    fkey += f"_s{init_ff.GRIP_SAFETY:g}"
+    fkey += f"_s{init_ff.GRIP_SAFETY:g}{fset}"
 
     def ff():
         import jax
