@@ -229,41 +229,47 @@ class ExecutionSpec(_Strict):
     iterations: int = Field(40, ge=0, le=500, description="gradient iterations R [-]")
     lr: float = _f(1e-6, 0.1, "-", 3e-4, "AdamW learning rate")
     grad_clip: float = _f(1e-3, 100.0, "-", 1.0, "global-norm gradient clip")
-    residual_bound_bw: float = _f(0.0, 1.0, "body weight", 0.05, "root residual bound")
+    # 0.08 since session 8: the firm-grip nominal succeeds from 0.07 up (0.05 fell or fell short)
+    residual_bound_bw: float = _f(0.0, 1.0, "body weight", 0.08, "root residual bound")
     seed: int = Field(0, ge=0, le=2**31 - 1)
     precision: Literal["float32", "mixed", "float64"] = Field(
         "float32",
         description="float32; mixed = PCRNN's and BSNN's MLPs in bfloat16 (physics, parameters"
         " and optimiser float32); float64 = needs a worker started with JAX_ENABLE_X64=1",
     )
-    solver_iterations: int = Field(4, ge=1, le=50, description="Newton iterations [-]")
-    ls_iterations: int = Field(8, ge=1, le=50, description="line-search iterations [-]")
-    # The friction cone. Pyramidal (the default) lets a squeezed box creep down between the
-    # palms under MuJoCo's soft friction: on the nominal draft (MuJoCo C, ID feed-forward + PD)
-    # it sank 6-20 cm below the draft over the carry and left the hands at frame 187. Elliptic
-    # kept it within ~5 cm and in hand to 231 (BENCHMARKS "Grip creep and the friction cone"),
-    # but needs ~20 Newton iterations (solver_iterations) at impratio 2: at 4-10 the solve
-    # diverges; impratio 1 ran at 10. Its BPTT gradients need core.mjx_patches' third patch
-    # (MJX 3.17's elliptic line search overflowed float32 in the backward pass: 0 % finite).
+    # The contact physics defaults are those of the first nominal success (session 8, BENCHMARKS
+    # "The first nominal success"): elliptic cone at impratio 2 with 20 / 20 iterations,
+    # palm torsion 0.08 m, the residual damped toward the draft's root velocity, an 8 % BW
+    # bound. examples/lift_carry_place.yaml pins the earlier physics (pyramidal, 4 / 8, condim
+    # 3, damping to rest, 5 % BW; it fails by object_drop at ~205), and so does every test shape.
+    solver_iterations: int = Field(20, ge=1, le=50, description="Newton iterations [-]")
+    ls_iterations: int = Field(20, ge=1, le=50, description="line-search iterations [-]")
+    # The friction cone. Pyramidal lets a squeezed box creep down between the palms under
+    # MuJoCo's soft friction: on the nominal draft (MuJoCo C, ID feed-forward + PD) it sank
+    # 6-20 cm below the draft over the carry and left the hands at frame 187. Elliptic kept it
+    # within ~5 cm and in hand (BENCHMARKS "Grip creep and the friction cone"), but needs ~20
+    # Newton iterations at impratio 2: at 4-10 the solve diverges; impratio 1 ran at 10 but did
+    # not succeed. Its BPTT gradients need core.mjx_patches' third patch (MJX 3.17's elliptic
+    # line search overflowed float32 in the backward pass: 0 % finite). ~3x the cost per step.
     cone: Literal["pyramidal", "elliptic"] = Field(
-        "pyramidal",
-        description="friction cone (elliptic: raise solver_iterations to ~20)",
+        "elliptic",
+        description="friction cone (elliptic needs solver_iterations ~20; pyramidal runs at 4)",
     )
-    impratio: float = _f(1.0, 10.0, "-", 1.0, "frictional-to-normal impedance ratio")
+    impratio: float = _f(1.0, 10.0, "-", 2.0, "frictional-to-normal impedance ratio")
     # Stance-leg balance (core.execute.balance): the feet in contact carry balance_gain × the
     # root PD beyond the residual bound. 0 = off (the paper's law).
     balance_gain: float = _f(0.0, 20.0, "-", 0.0, "stance-leg balance gain (0 = off)")
     # Torsional friction of the palm–object contacts (condim 4 when > 0): how hard a palm resists
-    # the box turning about the palm's normal. A flat hand's pad and fingers span ~17 x 8 cm, so
-    # mu x the mean lever of the patch is ~0.05-0.08 m. With condim 3 (0, the default) the
-    # two-palm grip is a pivot: on the nominal draft the box turned 65 deg in the hands during
-    # the place and lay on its side (BENCHMARKS "The first nominal success (session 8)").
-    grip_torsion_m: float = _f(0.0, 0.2, "m", 0.0, "palm-object torsional friction (0 = condim 3)")
-    # The root residual's PD damps toward the draft's root velocity (true) or toward rest (false,
-    # the default): at rest-damping the residual pulls back a walking pelvis by kd x speed
-    # (340 N at 0.4 m/s, 8 x the 5 % BW bound), so it sits at its bound through the walk.
+    # the box turning about the palm's normal. A flat hand's pad spans ~17 x 8 cm, so mu x the
+    # patch's mean lever is ~0.045 m; 0.08 stands in for fingers round the edges, which the
+    # model lacks. With condim 3 (0) the two-palm grip is a pivot: on the nominal draft the box
+    # turned 66 deg in the hands during the place and was set down on its side.
+    grip_torsion_m: float = _f(0.0, 0.2, "m", 0.08, "palm-object torsional friction (0 = condim 3)")
+    # The root residual's PD damps toward the draft's root velocity (true) or toward rest
+    # (false): damped toward rest it pulls a walking pelvis back by kd x speed (340 N at
+    # 0.4 m/s, 8 x a 5 % BW bound), so the residual sits at its bound through the walk.
     root_velocity_target: bool = Field(
-        False, description="root residual PD tracks the draft's root velocity (else damps to rest)"
+        True, description="root residual PD tracks the draft's root velocity (else damps to rest)"
     )
     modules: ModuleSwitches = Field(default_factory=ModuleSwitches)
 

@@ -1,4 +1,5 @@
-# The nominal task with the session-8 execution physics, the first setting in which the ID
+# The nominal task with the session-8 execution physics (the spec defaults; spelled out here),
+# the first setting in which the ID
 # feed-forward + PD law alone executes it successfully (MuJoCo C and MJX): an elliptic friction
 # cone (impratio 2, 20 Newton / line-search iterations) so the squeezed box does not creep down
 # between the palms; torsional friction on the palm-object contacts (grip_torsion_m, condim 4)

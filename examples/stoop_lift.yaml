@@ -11,7 +11,7 @@ scene:
 task: {technique: stoop, transport_speed_m_s: 0.8, frequency_per_min: 1.0,
        duration_h: 1.0, coupling: fair}
 execution: {dt_s: 0.033333, substeps: 8, horizon: 300, iterations: 40, lr: 3.0e-4,
-            grad_clip: 1.0, residual_bound_bw: 0.05, seed: 0,
+            grad_clip: 1.0, seed: 0,
             modules: {pcrnn: true, bsnn: true, lagbiopn: true, limn: true}}
 trial_family: {mass_kg: [5, 25], size_scale: [0.8, 1.2], start_jitter_m: 0.1,
                goal_jitter_m: 0.1, speed_m_s: [0.6, 1.0]}

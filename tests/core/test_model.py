@@ -277,14 +277,16 @@ def test_box_resting_on_platform_edge(sim_small, mjx_step):
     assert len(dists) == 4 and min(dists) > -0.005  # no phantom deep contact
 
 
-def test_elliptic_cone_builds_records_and_agrees_with_c(small_spec_data, mjx_step):
+def test_elliptic_cone_and_palm_torsion_build_record_and_agree_with_c(small_spec_data, mjx_step):
     # the opt-in elliptic friction cone (BENCHMARKS "Grip creep and the friction cone"): the
     # built model carries it, the settings record it, and MJX steps it as MuJoCo C does
     from mujoco import mjx
 
+    # with the default palm torsion (condim-4 palm pairs, session 8) in the same model
     ex = {**small_spec_data["execution"], "cone": "elliptic", "impratio": 2.0,
-          "solver_iterations": 20, "ls_iterations": 20}  # fmt: skip
+          "solver_iterations": 20, "ls_iterations": 20, "grip_torsion_m": 0.08}  # fmt: skip
     sim = build(parse_spec({**small_spec_data, "execution": ex}))
+    assert sorted(set(sim.mj_model.pair_dim.tolist())) == [3, 4]
     m = sim.mj_model
     assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.impratio == 2.0
     st = sim.settings

@@ -43,6 +43,25 @@ def test_nominal_values_and_defaults() -> None:
     assert spec.worker.resolved() == pytest.approx((1.7636, 86.36))
 
 
+def test_execution_defaults_are_the_physics_that_executes_the_nominal() -> None:
+    # session 8: a spec that leaves the contact physics out gets the firm-grip settings
+    # (BENCHMARKS "The first nominal success"); the nominal example pins the earlier ones
+    d = nominal()
+    d["execution"] = {"horizon": 300}
+    ex = parse_spec(d).execution
+    assert (ex.cone, ex.impratio) == ("elliptic", 2.0)
+    assert (ex.solver_iterations, ex.ls_iterations) == (20, 20)
+    assert (ex.grip_torsion_m, ex.root_velocity_target, ex.residual_bound_bw) == (0.08, True, 0.08)
+    assert ex.balance_gain == 0.0
+    firm = load_spec(ROOT / "examples" / "lift_carry_place_firm_grip.yaml").execution
+    assert firm.model_dump(exclude={"horizon", "dt_s"}) == ex.model_dump(
+        exclude={"horizon", "dt_s"}
+    )
+    pinned = parse_spec(nominal()).execution
+    assert (pinned.cone, pinned.solver_iterations, pinned.grip_torsion_m) == ("pyramidal", 4, 0.0)
+    assert (pinned.root_velocity_target, pinned.residual_bound_bw) == (False, 0.05)
+
+
 def test_anthropometry_matches_3dsspp_table() -> None:
     assert anthropometry("female", 5) == pytest.approx((1.5144, 50.84))
     assert anthropometry("male", 95) == pytest.approx((1.8834, 125.02))
