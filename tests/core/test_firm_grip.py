@@ -44,6 +44,54 @@ def test_grip_torsion_makes_the_palm_pairs_condim_4_and_is_recorded(small_spec_d
         parse_spec(_with(small_spec_data, grip_torsion_m=0.5))
 
 
+def _box_on_table(condim: int) -> mujoco.MjModel:
+    """A 15 kg 0.3 m box on a table, one explicit pair (torsion 0.08 m), the default physics."""
+    s = mujoco.MjSpec()
+    s.option.timestep = 1 / 240
+    s.option.iterations = s.option.ls_iterations = 20
+    s.option.cone, s.option.impratio = mujoco.mjtCone.mjCONE_ELLIPTIC, 2.0
+    s.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    s.worldbody.add_geom(name="table", type=box, pos=(0, 0, 0.2), size=(0.25, 0.3, 0.2))
+    b = s.worldbody.add_body(name="box", pos=(0.0, 0.0, 0.4 + 0.15 - 0.0005))
+    b.add_freejoint()
+    b.add_geom(name="obj", type=box, size=(0.15, 0.16, 0.15), mass=15.0)
+    s.add_pair(geomname1="obj", geomname2="table", condim=condim,
+               friction=[0.9, 0.9, 0.08, 1e-4, 1e-4])  # fmt: skip
+    m = s.compile()
+    m.geom_contype[:] = 0
+    m.geom_conaffinity[:] = 0
+    return m
+
+
+def test_torsional_friction_holds_a_twist_in_mjx_as_in_c():
+    # a 30 N·m twist for 0.25 s: with condim 3 only the 4 contact points' spread resists it and
+    # the box turns ~8 deg; condim 4's torsional friction holds it (measured 0.06 deg); MJX
+    # (elliptic, condim 4) agrees with MuJoCo C
+    import jax
+    from mujoco import mjx
+
+    def twist(condim: int) -> tuple[float, float]:
+        m = _box_on_table(condim)
+        d = mujoco.MjData(m)
+        mujoco.mj_forward(m, d)
+        mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+        step = jax.jit(
+            lambda dx_: mjx.step(mx, dx_.replace(qfrc_applied=dx_.qfrc_applied.at[5].set(30.0)))
+        )
+        for _ in range(60):
+            d.qfrc_applied[5] = 30.0
+            mujoco.mj_step(m, d)
+            dx = step(dx)
+        yaw = lambda q: float(np.degrees(2 * np.arctan2(q[6], q[3])))  # noqa: E731
+        return yaw(d.qpos), yaw(np.asarray(dx.qpos))
+
+    (c3, j3), (c4, j4) = twist(3), twist(4)
+    assert c3 > 3.0 and j3 > 3.0, (c3, j3)
+    assert abs(c4) < 0.5, c4
+    assert abs(j4 - c4) < 0.01, (c4, j4)
+
+
 def test_root_velocity_is_the_draft_step_in_qvel_frames():
     import jax.numpy as jnp
 
