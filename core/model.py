@@ -16,7 +16,13 @@ from core.body.joints import HINGE_NAMES, LUMBAR_NAMES, torque_limits_nm
 from core.body.stance import stand_qpos
 from core.scene.checks import check_buildable
 from core.scene.errors import BuildError
-from core.scene.scene import add_contact_pairs, add_scene, contact_pairs
+from core.scene.scene import (
+    OBJECT_CONDIM,
+    TORSION_CONDIM,
+    add_contact_pairs,
+    add_scene,
+    contact_pairs,
+)
 from core.spec import VariantSpec
 
 mjx_patches.apply()
@@ -211,9 +217,9 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         "iterations": spec.execution.solver_iterations,
         "ls_iterations": spec.execution.ls_iterations,
         "cone": spec.execution.cone,
-        "condim": 3,  # every pair but the palm-object ones when grip_torsion_m > 0 (condim 4)
+        "condim": OBJECT_CONDIM,  # every pair but the palm-object ones when grip_torsion_m > 0
         "grip_torsion_m": spec.execution.grip_torsion_m,
-        "grip_condim": 4 if spec.execution.grip_torsion_m > 0 else 3,
+        "grip_condim": TORSION_CONDIM if spec.execution.grip_torsion_m > 0 else OBJECT_CONDIM,
         "root_velocity_target": spec.execution.root_velocity_target,
         "solref": [timeconst_s, 1.0],
         "solimp": list(SOLIMP),

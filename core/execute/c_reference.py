@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from core.execute.balance import demand, foot_torques_c
-from core.execute.rollout import _quat_err_local, root_velocity
+from core.execute.rollout import quat_err_local, root_velocity
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ class Gains:
 
 def root_pd(g: Gains, d: mujoco.MjData, root_hat: np.ndarray, vel_hat=None) -> np.ndarray:
     err = np.concatenate(
-        [root_hat[0:3] - d.qpos[0:3], _quat_err_local(d.qpos[3:7], root_hat[3:7], np)]
+        [root_hat[0:3] - d.qpos[0:3], quat_err_local(d.qpos[3:7], root_hat[3:7], np)]
     )
     v = d.qvel[0:6] if vel_hat is None else d.qvel[0:6] - vel_hat
     return g.root_kp * err - g.root_kd * v

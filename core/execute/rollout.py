@@ -49,7 +49,7 @@ def observation(lay: Layout, d: Any, draft_k: dict[str, jax.Array]) -> dict[str,
     }
 
 
-def _quat_err_local(q: jax.Array, q_hat: jax.Array, xp=jnp) -> jax.Array:
+def quat_err_local(q: jax.Array, q_hat: jax.Array, xp=jnp) -> jax.Array:
     """Rotation vector (rad, in q's frame) taking orientation q to q_hat (wxyz). xp: jnp or np."""
     w1, v1 = q[0], q[1:]
     w2, v2 = q_hat[0], q_hat[1:]
@@ -62,16 +62,14 @@ def _quat_err_local(q: jax.Array, q_hat: jax.Array, xp=jnp) -> jax.Array:
 def root_velocity(q0: jax.Array, q1: jax.Array, dt_s: float, xp=jnp) -> jax.Array:
     """(6,) the draft's root velocity over one control step, in qvel's frames: world linear,
     body angular (rotation vector from q0's to q1's orientation, in q0's frame, over dt)."""
-    rot = _quat_err_local(q0[3:7], q1[3:7], xp)
+    rot = quat_err_local(q0[3:7], q1[3:7], xp)
     return xp.concatenate([q1[0:3] - q0[0:3], rot]) / dt_s
 
 
 def root_pd(sa: SimArrays, d: Any, root_hat: jax.Array, vel_hat: jax.Array | None = None):
     """(6,) residual feedback on the root pose: world-frame force, body-frame moment. The
     damping acts on qvel − vel_hat (vel_hat None: toward rest, the default law)."""
-    err = jnp.concatenate(
-        [root_hat[0:3] - d.qpos[0:3], _quat_err_local(d.qpos[3:7], root_hat[3:7])]
-    )
+    err = jnp.concatenate([root_hat[0:3] - d.qpos[0:3], quat_err_local(d.qpos[3:7], root_hat[3:7])])
     v = d.qvel[0:6] if vel_hat is None else d.qvel[0:6] - vel_hat
     return sa.root_kp * err - sa.root_kd * v
 
