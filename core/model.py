@@ -18,7 +18,6 @@ from core.scene.checks import check_buildable
 from core.scene.errors import BuildError
 from core.scene.scene import (
     OBJECT_CONDIM,
-    TORSION_CONDIM,
     add_contact_pairs,
     add_scene,
     contact_pairs,
@@ -219,7 +218,9 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         "cone": spec.execution.cone,
         "condim": OBJECT_CONDIM,  # every pair but the palm-object ones when grip_torsion_m > 0
         "grip_torsion_m": spec.execution.grip_torsion_m,
-        "grip_condim": TORSION_CONDIM if spec.execution.grip_torsion_m > 0 else OBJECT_CONDIM,
+        "grip_condim": next(
+            p.condim for p in pairs if p.geom1.endswith("_palm_geom") and p.geom2 == "object_geom"
+        ),
         "root_velocity_target": spec.execution.root_velocity_target,
         "solref": [timeconst_s, 1.0],
         "solimp": list(SOLIMP),

@@ -94,8 +94,8 @@ def rollout_c(
     qpos, qvel = np.empty((h + 1, m.nq)), np.empty((h + 1, m.nv))
     taus = np.zeros((h, m.nu))
     qpos[0], qvel[0] = d.qpos, d.qvel
+    dt_s = m.opt.timestep * substeps
     for k in range(h):
-        dt_s = m.opt.timestep * substeps
         qd_hat = (q_hat[k + 1, hinge_qadr] - q_hat[k, hinge_qadr]) / dt_s
         vel = root_velocity(q_hat[k], q_hat[k + 1], dt_s, np) if g.root_velocity_target else None
         for s in range(substeps):

@@ -28,6 +28,10 @@ class ContactPair:
     friction_source: str
     torsion_m: float = 0.0  # torsional friction (m); > 0 makes the pair condim 4
 
+    @property
+    def condim(self) -> int:
+        return TORSION_CONDIM if self.torsion_m > 0 else OBJECT_CONDIM
+
 
 def solid_box_inertia(mass_kg: float, size_m) -> tuple[float, float, float]:
     """Principal moments (kg m^2) of a uniform solid box with edge lengths size_m."""
@@ -150,7 +154,7 @@ def add_contact_pairs(spec: mujoco.MjSpec, pairs: list[ContactPair], solref, sol
             name=f"{p.geom1}__{p.geom2}",
             geomname1=p.geom1,
             geomname2=p.geom2,
-            condim=TORSION_CONDIM if p.torsion_m > 0 else OBJECT_CONDIM,
+            condim=p.condim,
             friction=[p.friction, p.friction, p.torsion_m or 0.005, 0.0001, 0.0001],
             solref=list(solref),
             solimp=list(solimp),
