@@ -62,7 +62,8 @@ class JobOut:
     skipped_updates: int = 0
     nets: dict[str, Any] | None = None  # netloop.summarise_outputs of the final rollout
     prior: dict[str, Any] | None = None  # the distilled prior's info (path, cached, L_dist)
-    selected_iteration: int = 0  # whose rollout `frames` is: lowest finite J (engine.optimise)
+    selected_iteration: int = 0  # whose rollout `frames` is (engine.SELECTION_RULE)
+    outcomes: list[str | None] = field(default_factory=list)  # judged class per iteration
 
 
 def _fns(lay: Any, horizon: int, substeps: int, dt_s: float, method: str) -> Any:
@@ -314,7 +315,9 @@ def _run_chunk(
         step = "net_step"
     w = default_weights().as_array()
     losses, shares = [], []
-    best = _BestIterate(size)
+    from core.execute.facts import judge_for
+
+    best = _BestIterate(size, [judge_for(jb.sim, jb.lay, jb.draft) for jb in jobs])
     for r in range(ex.iterations + 1):
         _check_stop(should_stop, f"at iteration {r}")
         last = jnp.asarray(r == ex.iterations)
@@ -335,30 +338,57 @@ def _run_chunk(
             f = dict(f)
             summary, prior = summarise_outputs(f.pop("net")), nets[i].prior_info
         outs.append(JobOut(f, f["tau"][1:], f["power_pos_w"][1:], ls, sh, skipped, summary, prior,
-                           int(best.iteration[i])))  # fmt: skip
+                           int(best.iteration[i]), best.outcomes[i]))  # fmt: skip
     return outs
 
 
 class _BestIterate:
-    """Per trial, the rollout of the lowest finite J over iterations 0..R whose gradient was
-    all finite — engine.optimise's selection rule (engine.selectable), kept on the device (a
-    where-select per iteration over the stacked frames); a trial with none keeps the last
-    evaluation."""
+    """Per trial, the rollout engine.optimise would return (engine.SELECTION_RULE): over
+    iterations 0..R whose J and gradient were finite, the best judged outcome tier, then the
+    lowest J — kept on the device (a where-select per iteration over the stacked frames); a
+    trial with none keeps the last evaluation. `judges` (one per trial, facts.judge_for) turn
+    a trial's frames into its failure class; without them the rule is the lowest J alone."""
 
-    def __init__(self, size: int) -> None:
+    def __init__(self, size: int, judges: Sequence[Callable[[dict], str]] | None = None) -> None:
         self.j = np.full(size, np.inf)  # stays inf until a trial has a selectable iterate
+        self.tier = np.full(size, 3)  # above every outcome tier until then
         self.iteration = np.zeros(size, int)
         self.frames: Any = None
+        self.judges = list(judges) if judges is not None else None
+        self.outcomes: list[list[str | None]] = [[] for _ in range(size)]
+
+    def _tiers(self, ok: np.ndarray, j: np.ndarray, frames: Any) -> np.ndarray:
+        """Each trial's outcome tier at this iterate. Judged only where it could be selected
+        (finite, and not a trial already holding a success with a lower J); the others get 3,
+        above every tier, and None in `outcomes`."""
+        from core.execute.engine import outcome_tier
+
+        if self.judges is None:
+            return np.zeros(len(j), int)
+        n = len(self.judges)
+        tier = np.full(len(j), 3)
+        need = ok & ~((self.tier == 0) & (j >= self.j))
+        need[n:] = False  # padding rows
+        idx = np.flatnonzero(need)
+        host = B.unstack(jax.tree.map(lambda a: a[idx], frames), len(idx)) if len(idx) else []
+        judged = {int(i): self.judges[i](fr) for i, fr in zip(idx, host, strict=True)}
+        for i in range(n):
+            self.outcomes[i].append(judged.get(i))
+            if i in judged:
+                tier[i] = outcome_tier(judged[i])
+        return tier
 
     def offer(self, r: int, j: np.ndarray, share: np.ndarray, frames: Any, last: bool) -> None:
         from core.execute.engine import selectable
 
         ok = selectable(j, share)
-        better = ok & (j < self.j)
+        tier = self._tiers(ok, j, frames)
+        better = ok & ((tier < self.tier) | ((tier == self.tier) & (j < self.j)))
         take = better | (last & np.isinf(self.j) & ~ok)
         if self.frames is None:
             take = np.ones_like(take)
         self.j = np.where(better, j, self.j)
+        self.tier = np.where(better, tier, self.tier)
         self.iteration = np.where(take, r, self.iteration)
         if self.frames is None or take.all():
             self.frames = frames
@@ -435,6 +465,10 @@ def run_jobs(
         "timeout_s": timeout_s,
         "nets": nets is not None,
     }
+    if grad:
+        from core.execute.engine import SELECTION_RULE
+
+        info["selection"] = SELECTION_RULE
     return outs, info
 
 

@@ -135,7 +135,7 @@ class OptimResult:
     frames: dict[str, Any]  # frames 0..H of the selected parameters
     history: list[dict[str, Any]] = field(default_factory=list)
     skipped_updates: int = 0
-    selected_iteration: int = 0  # the iterate returned: lowest finite J over 0..R
+    selected_iteration: int = 0  # the iterate returned (optimise: SELECTION_RULE)
     last_params: dict[str, Any] | None = None  # after the last update (iterate R), whatever J
     last_frames: dict[str, Any] | None = None  # the rollout of last_params
 
@@ -143,6 +143,21 @@ class OptimResult:
 def selectable(j: Any, share: Any) -> Any:
     """Whether an iterate may be returned by optimise (elementwise): finite J, all-finite grad."""
     return np.isfinite(j) & (np.asarray(share) == 1.0)
+
+
+SELECTION_RULE = (
+    "among iterates 0..R with finite J and an all-finite gradient: a success first, then one"
+    " with no failure (timeout), then any failure; the lowest J within the best of these"
+)
+
+
+def outcome_tier(failure_class: str | None) -> int:
+    """The outcome's rank in iterate selection (SELECTION_RULE): 0 success ('none'), 1 the goal
+    not reached or not held but nothing failed ('timeout'), 2 a failure (drop, fall, constraint
+    violation, divergence). None (no judge) ranks every iterate alike: selection by J alone."""
+    if failure_class is None or failure_class == "none":
+        return 0
+    return 1 if failure_class == "timeout" else 2
 
 
 def finite_share(tree: Any) -> float:
@@ -178,6 +193,7 @@ def optimise(
     labels: Any = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
+    judge: Callable[[dict[str, Any]], str] | None = None,
 ) -> OptimResult:
     """Alg. 2: R iterations of BPTT through the whole horizon with clip → AdamW.
 
@@ -189,11 +205,14 @@ def optimise(
     more evaluation after the last update scores the last iterate (same compiled graph,
     gradient discarded).
 
-    Returned: the iterate with the lowest J over 0..R among those whose loss and gradient were
-    finite (its parameters and rollout; `selected_iteration`), not blindly the last. Measured
-    (session 4, nominal H = 300, R = 40, lr 3e-4): J 25,741 → best 7,024 at iteration 38 →
-    final 16,822, swinging 7 K–33 K from iteration 3 on, so the last iterate was often far from
-    the best one seen.
+    Returned: the best iterate over 0..R among those whose loss and gradient were finite (its
+    parameters and rollout; `selected_iteration`), not blindly the last. "Best" is
+    SELECTION_RULE: with `judge` (frames → failure class, 'none' for a success:
+    core.execute.facts.judge_for) an iterate's executed outcome ranks first and J breaks ties
+    within a tier; without it, the lowest J. Each iteration's judged class is recorded
+    (history "outcome"). Why not J alone: J is a surrogate — session 4 measured J swinging
+    7 K–33 K over R = 40 (so the last iterate was often far from the best seen), and a lower J
+    can be a rollout whose box is dropped while a higher one places it.
     """
     from core.execute.netloop import NET_TERMS
 
@@ -209,7 +228,7 @@ def optimise(
     w = weights.as_array() if isinstance(weights, LossWeights) else jnp.asarray(weights)
     names = TERMS if net is None else NET_TERMS
     out = OptimResult(params=params, frames={})
-    best: float | None = None
+    best: tuple[int, float] | None = None
     for r in range(iterations + 1):
         if should_stop is not None and should_stop():
             from core.runner import Cancelled
@@ -225,8 +244,12 @@ def optimise(
             "terms": {k: float(v) for k, v in zip(names, np.asarray(per_term), strict=True)},
             "finite_grad_share": share,
         }
-        if selectable(j_f, share) and (best is None or j_f < best):
-            best, out.selected_iteration, out.frames, out.params = j_f, r, fr, params
+        cls = None
+        if judge is not None and selectable(j_f, share):
+            cls = rec["outcome"] = judge(fr)
+        key = (outcome_tier(cls), j_f)
+        if selectable(j_f, share) and (best is None or key < best):
+            best, out.selected_iteration, out.frames, out.params = key, r, fr, params
         elif best is None and r == iterations:  # nothing finite at all: the last, as it is
             out.selected_iteration, out.frames, out.params = r, fr, params
         if r == iterations:
@@ -273,12 +296,14 @@ def replay_torques(fns: Compiled, sa: SimArrays, da: DraftArrays) -> tuple[np.nd
 __all__ = [
     "METHODS",
     "N_HINGE",
+    "SELECTION_RULE",
     "Compiled",
     "OptimResult",
     "compile_fns",
     "finite_share",
     "make_optimizer",
     "optimise",
+    "outcome_tier",
     "replay_torques",
     "zero_params",
 ]

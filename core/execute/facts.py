@@ -69,6 +69,22 @@ def rollout_facts(
     )
 
 
+def judge_for(sim: Any, lay: Layout, draft: Any) -> Any:
+    """frames → the failure class ('none' for a success) the metrics give that rollout, scored
+    with the torques the frames hold (tau, power_pos_w of a τ̄_ff + PD or nets rollout).
+    engine.optimise and the batched path rank iterates by it (engine.SELECTION_RULE)."""
+    from core.metrics import compute_metrics
+
+    def judge(frames: dict[str, Any]) -> str:
+        f = _np({k: v for k, v in frames.items() if k != "net"})
+        facts = rollout_facts(
+            sim, lay, draft, f, tau=f["tau"][1:], power_pos_w=f["power_pos_w"][1:]
+        )
+        return str(compute_metrics(facts)[0]["phys/failure_class"])
+
+    return judge
+
+
 def result_arrays(lay: Layout, frames: dict[str, Any], tau: np.ndarray) -> dict[str, np.ndarray]:
     """The Result's arrays (INTERFACES): qpos, qvel, tau, object_pose, keypoint_pos, forces."""
     f = _np(frames)

@@ -32,7 +32,7 @@ def _ergonomics(spec, sim, arrays: dict, events: dict) -> dict[str, Any]:
     return dict(ergo.score_rollout(spec, facts, arrays, events))
 
 
-def _run_method(method, fns, sim, lay, sa, da, spec, progress, should_stop):
+def _run_method(method, fns, sim, lay, draft, sa, da, spec, progress, should_stop):
     """(frames, tau (H, nu), power (H,), history, extra settings) for one method."""
     from core.execute.engine import replay_torques, zero_params
 
@@ -47,12 +47,14 @@ def _run_method(method, fns, sim, lay, sa, da, spec, progress, should_stop):
     if method == "pd-only":
         frames = fns.forward(sa, zero_params(lay, horizon), da, d0)
         return frames, None, None, [], {}
-    return _run_nets(method, fns, sim, lay, sa, da, d0, spec, progress, should_stop)
+    return _run_nets(method, fns, sim, lay, draft, sa, da, d0, spec, progress, should_stop)
 
 
-def _run_nets(method, fns, sim, lay, sa, da, d0, spec, progress, should_stop):
-    """Alg. 2 for exechoi and the four ablations: (τ̄_ff, θ, φ, ρ) by BPTT, frozen ψ."""
-    from core.execute.engine import optimise
+def _run_nets(method, fns, sim, lay, draft, sa, da, d0, spec, progress, should_stop):
+    """Alg. 2 for exechoi and the four ablations: (τ̄_ff, θ, φ, ρ) by BPTT, frozen ψ; the
+    iterate returned is engine.SELECTION_RULE's, each judged against `draft`."""
+    from core.execute.engine import SELECTION_RULE, optimise
+    from core.execute.facts import judge_for
     from core.execute.netloop import setup_nets, summarise_outputs
 
     ex = spec.execution
@@ -72,14 +74,17 @@ def _run_nets(method, fns, sim, lay, sa, da, d0, spec, progress, should_stop):
         fns, sa, da, d0, params,
         iterations=ex.iterations, lr=ex.lr, grad_clip=ex.grad_clip, weights=default_weights(),
         net=nets.inputs, labels=labels, progress=progress, should_stop=should_stop,
+        judge=judge_for(sim, lay, draft),
     )  # fmt: skip
     frames = dict(res.frames)
     outs = frames.pop("net")
     extra = {
         "skipped_updates": res.skipped_updates,
         "finite_grad_share": [h["finite_grad_share"] for h in res.history],
-        # the rollout and metrics are those of this iterate (lowest finite J, engine.optimise)
+        # the rollout and metrics are those of this iterate (engine.SELECTION_RULE)
         "selected_iteration": res.selected_iteration,
+        "selection": SELECTION_RULE,
+        "iteration_outcomes": [h.get("outcome") for h in res.history],
         "loss_weights": {
             "fixed": default_weights().__dict__,
             "schedule": "BSNN w_k = w_tot π_k on t..s" if nets.switches.bsnn else "constant",
@@ -140,7 +145,7 @@ def execute(
     fns = compiled_for(lay, horizon, spec.execution.substeps, spec.execution.dt_s, method)
     t = time.perf_counter()
     frames, tau, power, history, extra = _run_method(
-        method, fns, sim, lay, sa, da, spec, progress, should_stop
+        method, fns, sim, lay, draft, sa, da, spec, progress, should_stop
     )
     timings["execute_s"] = time.perf_counter() - t
     t = time.perf_counter()

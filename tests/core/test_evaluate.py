@@ -190,6 +190,46 @@ def test_batched_keeps_each_trials_lowest_j_iterate():
     np.testing.assert_array_equal(np.asarray(best.frames["y"]), [2, 0, 2, 2])
 
 
+def test_batched_ranks_a_judged_success_before_a_lower_j():
+    """batched._BestIterate with judges: engine.SELECTION_RULE per trial over iterations 0..2.
+    Trial 0: a success at iteration 1 beats lower-J failures at 0 and 2; trial 1: a timeout
+    (nothing failed) beats a lower-J fall, and a later success beats both; trial 2: successes
+    only, the lowest J; padding row 3 is never judged. A trial already holding a success is
+    judged again only where J is lower."""
+    import jax.numpy as jnp
+
+    from core.evaluate import batched
+
+    js = np.array([[1.0, 1.0, 3.0, 0.0], [2.0, 2.0, 1.0, 0.0], [0.5, 3.0, 2.0, 0.0]])
+    table = [  # table[iteration][trial]: the judged class
+        ["humanoid_fall", "humanoid_fall", "none"],
+        ["none", "timeout", "none"],
+        ["object_drop", "none", "none"],
+    ]
+    judged = []
+
+    def judge_of(t):
+        def judge(fr):
+            r = int(np.asarray(fr["y"]))
+            judged.append((r, t))
+            return table[r][t]
+
+        return judge
+
+    best = batched._BestIterate(4, [judge_of(t) for t in range(3)])
+    for r in range(3):
+        frames = {"x": jnp.full((4, 2, 3), float(r)), "y": jnp.full((4,), float(r))}
+        best.offer(r, js[r], np.ones(4), frames, last=r == 2)
+    np.testing.assert_array_equal(best.iteration[:3], [1, 2, 1])
+    np.testing.assert_array_equal(np.asarray(best.frames["y"])[:3], [1, 2, 1])
+    np.testing.assert_array_equal(np.asarray(best.frames["x"])[:3, 0, 0], [1, 2, 1])
+    np.testing.assert_array_equal(best.tier[:3], [0, 0, 0])
+    assert all(t < 3 for _, t in judged)
+    assert best.outcomes[0] == ["humanoid_fall", "none", "object_drop"]  # J 0.5 < 2: judged
+    assert best.outcomes[1] == ["humanoid_fall", "timeout", "none"]
+    assert best.outcomes[2] == ["none", "none", None]  # J 2 > 1 held at a success: not judged
+
+
 # ---- the nets in the batched path == the single-execution runner ------------------------
 
 
@@ -214,7 +254,7 @@ def _single_run(trial, method: str, window, draft_fn=None):
     ex = trial.spec.execution
     fns = compiled_for(lay, int(da.qpos.shape[0]) - 1, ex.substeps, ex.dt_s, method)
     d0 = fns.x0(sa, da.qpos[0], da.qvel[0])
-    out = _run_nets(method, fns, sim, lay, sa, da, d0, trial.spec, None, None)
+    out = _run_nets(method, fns, sim, lay, draft, sa, da, d0, trial.spec, None, None)
     frames, _, _, history, extra = out
     frames = {k: np.asarray(v) for k, v in frames.items()}
     facts = rollout_facts(sim, lay, draft, frames, tau=frames["tau"][1:],

@@ -125,6 +125,42 @@ def test_a_worse_last_iterate_is_not_the_one_returned(win):
     np.testing.assert_allclose(np.asarray(res.frames["qpos"]), np.asarray(fr["qpos"]), atol=1e-6)
 
 
+def test_a_judged_success_outranks_a_lower_j(win):
+    """engine.SELECTION_RULE in optimise: the same overshooting step as above (J rises at
+    iteration 1), judged by the real metrics (facts.judge_for), records each iterate's class;
+    and when iteration 0 is judged a failure and iteration 1 a success, the higher-J success
+    is returned, with its own parameters."""
+    from core.execute.engine import optimise, outcome_tier
+    from core.execute.facts import judge_for
+    from core.execute.losses import default_weights
+
+    ex = win["sim"].spec.execution
+    real = judge_for(win["sim"], win["lay"], win["draft"])
+    kw = dict(iterations=1, lr=1000 * ex.lr, grad_clip=ex.grad_clip, weights=default_weights())
+    res = optimise(win["fns"], win["sa"], win["da"], win["d0"], win["params"], judge=real, **kw)
+    classes = [h["outcome"] for h in res.history]
+    assert all(c in ("none", "timeout", "object_drop", "humanoid_fall",
+                     "constraint_violation", "diverged") for c in classes), classes  # fmt: skip
+    # the metrics of the returned rollout give the class recorded for its iteration
+    m = _metrics(win, res.frames)
+    assert m["phys/failure_class"] == classes[res.selected_iteration]
+    keys = [(outcome_tier(c), h["loss"]) for c, h in zip(classes, res.history, strict=True)]
+    assert res.selected_iteration == keys.index(min(keys))
+
+    calls = []
+
+    def judge(frames):  # iteration 0 "dropped the box", iteration 1 "placed it"
+        calls.append(len(calls))
+        return "object_drop" if len(calls) == 1 else "none"
+
+    res = optimise(win["fns"], win["sa"], win["da"], win["d0"], win["params"], judge=judge, **kw)
+    j0, j1 = (h["loss"] for h in res.history)
+    assert j1 > j0 and res.selected_iteration == 1, (j0, j1, res.selected_iteration)
+    assert [h["outcome"] for h in res.history] == ["object_drop", "none"]
+    (j_sel, _, _), _ = _loss_grad(win, res.params)
+    assert float(j_sel) == pytest.approx(j1, rel=1e-5)
+
+
 def test_zero_pd_gains_make_the_humanoid_fall(win):
     sa = win["sa"]
     zero = dataclasses.replace(
