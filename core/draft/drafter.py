@@ -20,7 +20,7 @@ from core.draft.schedule import phase_gates, relative_transforms
 from core.draft.solve_keys import solve_keyframes, world_qpos
 from core.draft.stages import STAGES, HorizonTooShort, plan_stages
 from core.draft.timeline import build_timeline
-from core.draft.track import ROOT_W, correct_frame, limb_table
+from core.draft.track import ROOT_W, ROOT_Z_SHARE, correct_frame, limb_table
 from core.draft.types import Draft
 
 UNTARGETED_DECAY = 0.9  # per frame
@@ -88,7 +88,9 @@ def _correct_all(sim, tl, root_shift=None, root_free=None) -> tuple[np.ndarray, 
         # the walk, the platform) the correction may move the pelvis too, as without the pass
         # (held at 0 everywhere, the planted feet skated 1.8 cm/s in the carry)
         root_w = ROOT_W if root_shift is None else ROOT_W * float(root_free[k])
-        out[k], errs[k] = correct_frame(m, d, tab, q, targets, root_w)
+        # in the walk the legs take the pelvis drop: its height stays (almost) the nominal's
+        axes = np.array([1.0, 1.0, ROOT_Z_SHARE if tl.walk_drop_m[k] > 0 else 1.0])
+        out[k], errs[k] = correct_frame(m, d, tab, q, targets, root_w * axes)
         prev_delta = out[k] - nominal
     return out, errs
 

@@ -44,6 +44,7 @@ class Timeline:
     palms_on: np.ndarray  # (K,) 0/1 palm contact (grasp .. release)
     events_s: dict[str, float]
     gait: dict
+    walk_drop_m: np.ndarray  # (K,) the walk's pelvis drop (footsteps.walk_drop_m; 0 outside)
 
 
 def _segments(t, sp: StagePlan, keys, n_place: int, walk_offset) -> list[np.ndarray]:
@@ -170,4 +171,5 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
         palms_on,
         ev,
         gait,
+        -walk.offset[:, 2],
     )

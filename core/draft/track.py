@@ -25,6 +25,11 @@ DAMPING = 1e-4
 KNEE_MIN_RAD = 0.05
 MAX_STEP = 0.1  # rad (m for the root) per iteration
 ROOT_W = 0.3  # column weight of the root translation in the correction
+ROOT_Z_SHARE = 0.03  # of ROOT_W for the root's height during the walk (the drafter): near-straight
+# knees move a foot (almost) only horizontally, so with the full weight the least squares raised
+# the pelvis instead of bending the knees and undid the walk's pelvis drop (footsteps.walk_drop_m):
+# the draft walked stiff-legged 6 cm above it and dropped the pelvis 4.3 cm in 2 frames to reach
+# the first straight step after the turn, the stance foot's slip peak of the executed walk
 
 
 @dataclass(frozen=True)
@@ -83,12 +88,12 @@ def correct_frame(
     tab: LimbTable,
     q: np.ndarray,
     targets: dict[str, tuple[np.ndarray, np.ndarray | None, float]],
-    root_w: float = ROOT_W,
+    root_w: float | np.ndarray = ROOT_W,
 ) -> tuple[np.ndarray, float]:
     """Weighted damped least squares on the targeted limbs' hinges plus the root translation
-    (weight ROOT_W: the pelvis shifts, e.g. lowers, only where the limbs alone cannot reach),
-    trunk and root rotation held. targets: limb -> (position (3,), rotation (3, 3) or None for
-    position only, weight in [0, 1]: a target ramped in from 0 takes over gradually).
+    (weight ROOT_W, or (3,) per axis: the pelvis shifts, e.g. lowers, only where the limbs alone
+    cannot reach), trunk and root rotation held. targets: limb -> (position (3,), rotation (3, 3)
+    or None for position only, weight in [0, 1]: a target ramped in from 0 takes over gradually).
     Returns (corrected qpos, worst position error m)."""
     q = q.copy()
     d.qpos[:] = q

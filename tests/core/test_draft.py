@@ -96,6 +96,24 @@ def test_scheduled_feet_do_not_skate(nominal):
     assert d.diagnostics["max_foot_skate_m_s"] < SKATE_BOUND_M_S
 
 
+def test_the_walk_keeps_its_pelvis_drop_on_bent_knees(nominal):
+    """Over the middle of the carry (the walk) the pelvis stays ~the gait's drop below the stand
+    height and never jumps: the limb correction bends the knees instead of raising the root.
+    Before track.ROOT_Z_SHARE the draft walked 0.2-0.5 cm below the stand height on straight
+    knees and dropped the pelvis 4.3 cm in 2 frames (79 cm/s) to reach the step after the turn,
+    the executed stance foot's 96 cm/s slip peak."""
+    sim, d = nominal
+    dt = float(sim.spec.execution.dt_s)
+    names = list(d.stage_names)
+    b = np.round(np.asarray(d.stage_bounds_s) / dt).astype(int)
+    k0, k1 = b[names.index("carry")], b[names.index("carry") + 1]
+    mid = slice(k0 + (k1 - k0) // 4, k1 - (k1 - k0) // 4)
+    drop = float(sim.qpos_stand[2]) - np.asarray(d.qpos)[mid, 2]
+    assert drop.min() > 0.04, drop.min()  # the gait's nominal drop is ~6 cm
+    vz = np.abs(np.diff(np.asarray(d.qpos)[k0:k1, 2])) / dt
+    assert vz.max() < 0.3, vz.max()
+
+
 def test_palms_on_box_faces_while_grasped(nominal):
     _, d = nominal
     assert d.contacts[:, 2:].sum() > 30  # a real grasp interval, not an empty one
