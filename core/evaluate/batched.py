@@ -349,9 +349,11 @@ class _BestIterate:
     trial with none keeps the last evaluation. `judges` (one per trial, facts.judge_for) turn
     a trial's frames into its failure class; without them the rule is the lowest J alone."""
 
+    UNRANKED = 3  # above every engine.outcome_tier: never preferred to a ranked iterate
+
     def __init__(self, size: int, judges: Sequence[Callable[[dict], str]] | None = None) -> None:
         self.j = np.full(size, np.inf)  # stays inf until a trial has a selectable iterate
-        self.tier = np.full(size, 3)  # above every outcome tier until then
+        self.tier = np.full(size, self.UNRANKED)  # until a trial has a selectable iterate
         self.iteration = np.zeros(size, int)
         self.frames: Any = None
         self.judges = list(judges) if judges is not None else None
@@ -359,14 +361,14 @@ class _BestIterate:
 
     def _tiers(self, ok: np.ndarray, j: np.ndarray, frames: Any) -> np.ndarray:
         """Each trial's outcome tier at this iterate. Judged only where it could be selected
-        (finite, and not a trial already holding a success with a lower J); the others get 3,
-        above every tier, and None in `outcomes`."""
+        (finite, and not a trial already holding a success with a lower J); the others get
+        UNRANKED and None in `outcomes`."""
         from core.execute.engine import outcome_tier
 
         if self.judges is None:
             return np.zeros(len(j), int)
         n = len(self.judges)
-        tier = np.full(len(j), 3)
+        tier = np.full(len(j), self.UNRANKED)
         need = ok & ~((self.tier == 0) & (j >= self.j))
         need[n:] = False  # padding rows
         idx = np.flatnonzero(need)
@@ -474,15 +476,8 @@ def run_jobs(
 
 def score(job: Job, out: JobOut) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """phys/... metrics and event/... signals of one execution (core.metrics)."""
-    from core.execute.facts import rollout_facts
-    from core.metrics import compute_metrics
+    from core.execute.facts import score_frames
 
-    facts = rollout_facts(
-        job.sim,
-        job.lay,
-        job.draft,
-        out.frames,
-        tau=np.asarray(out.tau),
-        power_pos_w=np.asarray(out.power_pos_w),
+    return score_frames(
+        job.sim, job.lay, job.draft, out.frames, tau=out.tau, power_pos_w=out.power_pos_w
     )
-    return compute_metrics(facts)

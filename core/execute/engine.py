@@ -244,11 +244,11 @@ def optimise(
             "terms": {k: float(v) for k, v in zip(names, np.asarray(per_term), strict=True)},
             "finite_grad_share": share,
         }
-        cls = None
-        if judge is not None and selectable(j_f, share):
+        ok, cls = bool(selectable(j_f, share)), None
+        if judge is not None and ok:
             cls = rec["outcome"] = judge(fr)
         key = (outcome_tier(cls), j_f)
-        if selectable(j_f, share) and (best is None or key < best):
+        if ok and (best is None or key < best):
             best, out.selected_iteration, out.frames, out.params = key, r, fr, params
         elif best is None and r == iterations:  # nothing finite at all: the last, as it is
             out.selected_iteration, out.frames, out.params = r, fr, params

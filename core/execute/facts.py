@@ -69,18 +69,33 @@ def rollout_facts(
     )
 
 
-def judge_for(sim: Any, lay: Layout, draft: Any) -> Any:
-    """frames → the failure class ('none' for a success) the metrics give that rollout, scored
-    with the torques the frames hold (tau, power_pos_w of a τ̄_ff + PD or nets rollout).
-    engine.optimise and the batched path rank iterates by it (engine.SELECTION_RULE)."""
+def score_frames(
+    sim: Any,
+    lay: Layout,
+    draft: Any,
+    frames: dict[str, Any],
+    *,
+    tau: np.ndarray | None = None,
+    power_pos_w: np.ndarray | None = None,
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """core.metrics.compute_metrics of one rollout's frames (device or host; a "net" entry is
+    ignored). tau / power_pos_w default to the ones the frames hold (a τ̄_ff + PD or nets
+    rollout: frames["tau"][1:], frames["power_pos_w"][1:])."""
     from core.metrics import compute_metrics
 
+    f = _np({k: v for k, v in frames.items() if k != "net"})
+    tau = f["tau"][1:] if tau is None else np.asarray(tau)
+    power = f["power_pos_w"][1:] if power_pos_w is None else np.asarray(power_pos_w)
+    return compute_metrics(rollout_facts(sim, lay, draft, f, tau=tau, power_pos_w=power))
+
+
+def judge_for(sim: Any, lay: Layout, draft: Any) -> Any:
+    """frames → the failure class ('none' for a success) the metrics give that rollout
+    (score_frames). engine.optimise and the batched path rank iterates by it
+    (engine.SELECTION_RULE)."""
+
     def judge(frames: dict[str, Any]) -> str:
-        f = _np({k: v for k, v in frames.items() if k != "net"})
-        facts = rollout_facts(
-            sim, lay, draft, f, tau=f["tau"][1:], power_pos_w=f["power_pos_w"][1:]
-        )
-        return str(compute_metrics(facts)[0]["phys/failure_class"])
+        return str(score_frames(sim, lay, draft, frames)[0]["phys/failure_class"])
 
     return judge
 
