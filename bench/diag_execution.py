@@ -5,7 +5,8 @@ inverse-dynamics feed-forward once (core.execute.init_ff, pickled likewise), run
 core.execute.c_reference.rollout_c and prints per-phase facts: fall frame, box height over the
 pick-up, the box's tilt off the draft over the lift and the first frame a palm is > 1 cm off
 the box, palm-to-face gaps, the COM against the planted soles, root residual (% BW), goal error
-and the success frame (object within 5 cm / 10 deg of the goal for 20 frames). --grip prints
+and the success frame (object within 5 cm / 10 deg of the goal for 20 frames), and the
+product's metrics (core.metrics) on the C frames with where the slip peak is. --grip prints
 the per-frame grip table (GripProbe), --mjx adds the product's MJX forward rollout of the same
 law scored by core.metrics, --elliptic is a what-if on the C model's friction cone.
 
@@ -217,6 +218,7 @@ def main() -> None:
         for row in probe.table(out, tau_ff, tl):
             print(row)
     rec = facts(sim, draft, out, com_and_support, goal_reached_frame, default_outcome_config())
+    rec["metrics"] = product_metrics(sim, draft, out)
     rec.update(draft_s=round(draft_s, 1), ff_s=round(ff_s, 1), c_rollout_s=round(c_s, 2),
                bound_bw=spec.execution.residual_bound_bw, ff=not a.no_ff)  # fmt: skip
     if a.mjx:
@@ -230,6 +232,32 @@ def main() -> None:
     if a.json:
         a.json.write_text(json.dumps(rec, indent=2))
     del mujoco
+
+
+def product_metrics(sim, draft, out) -> dict:
+    """The product's metrics (core.metrics.compute_metrics) on the C frames
+    (core.execute.c_reference.score_c), with where the slip peak is and, for comparison, the
+    peak under the pre-session-10 gate (keypoint site within CONTACT_TOL_M of its partner)."""
+    from core.execute.c_reference import score_c
+    from core.metrics import CONTACT_TOL_M, realised_contact
+    from core.metrics.signals import scheduled_slip_peak_at, tangential_slip_speed_m_s
+    from core.model import KEYPOINTS
+
+    metrics, _, f = score_c(sim, draft, out)
+    e = int(metrics["phys/end_frame"]) + 1
+    slip = tangential_slip_speed_m_s(f.keypoint_pos_m, f.keypoint_normal, f.object_pose,
+                                     f.keypoint_on_object, f.dt_s)[: e - 1]  # fmt: skip
+
+    def where(in_contact) -> dict:
+        peak, k, j = scheduled_slip_peak_at(slip, f.schedule[:e], in_contact[:e])
+        return {"cm_s": round(peak, 2), "frames": [k, k + 1], "keypoint": KEYPOINTS[j]}
+
+    keep = ("success", "failure_class", "end_frame", "penetration_max_cm", "slip_peak_cm_s",
+            "work_kj", "contact_loss_share", "object_goal_error_m")  # fmt: skip
+    res = {k.split("/", 1)[1]: v for k, v in metrics.items() if k.split("/", 1)[1] in keep}
+    res["slip_peak"] = where(realised_contact(f))
+    res["slip_peak_site_gate"] = where(f.keypoint_gap_m < CONTACT_TOL_M)
+    return res
 
 
 def mjx_forward(sim, spec, draft, zero_ff: bool, wrist_kd: float | None = None) -> dict:

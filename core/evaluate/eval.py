@@ -221,6 +221,7 @@ def run_eval(
 
 
 def _settings(spec, seed_list, window, info, t_prep, t_all) -> dict[str, Any]:
+    from core.metrics import metric_settings
     from core.runner import package_versions
 
     return {
@@ -230,6 +231,7 @@ def _settings(spec, seed_list, window, info, t_prep, t_all) -> dict[str, Any]:
         "execution": spec.execution.model_dump(mode="json"),
         "window": window,
         "batch": info,
+        "metrics": metric_settings(),
         "timings_s": {"prepare": round(t_prep, 2), "total": round(t_all, 2)},
         "packages": package_versions(),
     }

@@ -7,7 +7,7 @@ because the model integrates the damping −α·kd·q̇ implicitly (dof_damping)
 = clip(τ̄_ff,root + root PD, ±bound) (damped toward rest, or toward the draft's root velocity
 with execution.root_velocity_target). Used as the speed
 reference of the MJX rollout (bench/) and for fast what-if diagnostics of a draft (no JAX
-compile). Not differentiable.
+compile); frames_c / score_c give its frames the product's metrics. Not differentiable.
 """
 
 from __future__ import annotations
@@ -84,7 +84,8 @@ def rollout_c(
       q_hat: (H+1, nq) draft poses; tau_ff: (H, nu) feed-forward in N·m / N (not units).
       hinge_bounds: (H, 2, 29) per-step muscle torque bounds (lo, hi); default ±strength.
       on_frame: called as on_frame(k + 1, d) after control step k (diagnostics: contacts).
-    Returns: qpos, qvel (H+1, ·), tau (H, nu) mean over substeps, root residual share."""
+    Returns: qpos, qvel (H+1, ·), tau (H, nu) mean over substeps, root residual share,
+    power_pos_w (H,) positive muscle power (mean over substeps, as core.execute.rollout)."""
     d = mujoco.MjData(m)
     d.qpos[:], d.qvel[:] = q_hat[0], qvel0
     mujoco.mj_forward(m, d)
@@ -93,6 +94,7 @@ def rollout_c(
     hinge_dadr = np.asarray(hinge_qadr) - 1  # one free joint before the hinges
     qpos, qvel = np.empty((h + 1, m.nq)), np.empty((h + 1, m.nv))
     taus = np.zeros((h, m.nu))
+    power = np.zeros(h)
     qpos[0], qvel[0] = d.qpos, d.qvel
     dt_s = m.opt.timestep * substeps
     for k in range(h):
@@ -113,10 +115,84 @@ def rollout_c(
             d.ctrl[:] = np.concatenate([u + g.kd * qd, res])  # the model integrates -kd q̇
             mujoco.mj_step(m, d)
             taus[k] += np.concatenate([u, res]) / substeps
+            power[k] += np.sum(np.maximum(u * d.qvel[hinge_dadr], 0.0)) / substeps  # as MJX's
         qpos[k + 1], qvel[k + 1] = d.qpos, d.qvel
         if on_frame is not None:
             on_frame(k + 1, d)
         if not np.isfinite(d.qpos).all():
             qpos[k + 1 :], qvel[k + 1 :] = np.nan, np.nan
             break
-    return {"qpos": qpos, "qvel": qvel, "tau": taus}
+    return {"qpos": qpos, "qvel": qvel, "tau": taus, "power_pos_w": power}
+
+
+def frames_c(sim, qpos: np.ndarray, qvel: np.ndarray) -> dict[str, np.ndarray]:
+    """Frames 0..H of recorded C states with the keys core.execute.facts.rollout_facts reads
+    (as core.execute.frames.frame_facts gives them for MJX). One contact slot per explicit pair
+    (MuJoCo's pair order): the least dist of its active contacts, else the pair's geometric
+    distance (mj_geomDistance, capped at BIG_GAP_M), so a keypoint's contact distance is
+    continuous above the floor as MJX's sphere-plane dist is."""
+    from core.execute.frames import BIG_GAP_M
+    from core.execute.layout import _geom_groups
+
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    pairs = np.stack([m.pair_geom1, m.pair_geom2], axis=1).astype(int)
+    groups = _geom_groups(m, pairs)
+    slot = {frozenset(map(int, p)): i for i, p in enumerate(pairs)}
+    kp = np.asarray(sim.keypoint_site_ids)
+    obj_b, obj_g = m.body("object").id, m.geom("object_geom").id
+    n, fromto = len(qpos), np.zeros(6)
+    dist = np.full((n, len(pairs)), np.nan)
+    out = {"keypoint_pos": np.full((n, len(kp), 3), np.nan),
+           "keypoint_mat": np.full((n, len(kp), 3, 3), np.nan),
+           "keypoint_gap": np.full((n, len(kp)), np.nan)}  # fmt: skip
+    finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+    for k in np.nonzero(finite)[0]:
+        d.qpos[:], d.qvel[:] = qpos[k], qvel[k]
+        mujoco.mj_forward(m, d)
+        dk = np.full(len(pairs), np.inf)
+        for g, dc in zip(d.contact.geom, d.contact.dist, strict=True):
+            i = slot.get(frozenset(map(int, g)))
+            if i is not None:
+                dk[i] = min(dk[i], float(dc))
+        for i in np.nonzero(np.isinf(dk))[0]:
+            dk[i] = mujoco.mj_geomDistance(m, d, *map(int, pairs[i]), BIG_GAP_M, fromto)
+        dist[k] = dk
+        pts = d.site_xpos[kp]
+        local = (pts - d.xpos[obj_b]) @ d.xmat[obj_b].reshape(3, 3)
+        q = np.abs(local) - m.geom_size[obj_g]
+        sdf = np.where((q <= 0).all(-1), q.max(-1), np.linalg.norm(np.maximum(q, 0), axis=-1))
+        out["keypoint_pos"][k] = pts
+        out["keypoint_mat"][k] = d.site_xmat[kp].reshape(-1, 3, 3)
+        out["keypoint_gap"][k] = np.where([False, False, True, True], sdf, pts[:, 2])
+
+    def slot_min(slots) -> np.ndarray:
+        return dist[:, list(slots)].min(axis=1) if slots else np.full(n, BIG_GAP_M)
+
+    return {
+        **out,
+        "finite": finite,
+        "qpos": qpos,
+        "qvel": qvel,
+        "contact_dist": dist,
+        "keypoint_contact_dist": np.stack([slot_min(s) for s in groups["keypoint_slots"]], 1),
+        "nonfoot_floor": (slot_min(groups["nonfoot_floor_slots"]) < 0).astype(float),
+        "object_floor": (slot_min(groups["object_floor_slots"]) < 0).astype(float),
+    }
+
+
+def score_c(sim, draft, out: dict[str, np.ndarray]):
+    """core.metrics.compute_metrics of a rollout_c run (frames_c): (metrics, events, facts)."""
+    from types import SimpleNamespace
+
+    from core.execute.facts import rollout_facts
+    from core.metrics import compute_metrics
+
+    # rollout_facts reads only these three of a Layout (make_layout needs an MJX forward)
+    lay = SimpleNamespace(object_qpos_adr=int(sim.object_qpos_adr),
+                          keypoint_on_object=(False, False, True, True),
+                          hinge_qpos_adr=tuple(int(i) for i in sim.hinge_qpos_adr))  # fmt: skip
+    frames = frames_c(sim, out["qpos"], out["qvel"])
+    f = rollout_facts(sim, lay, draft, frames, tau=out["tau"], power_pos_w=out["power_pos_w"])
+    metrics, events = compute_metrics(f)
+    return metrics, events, f

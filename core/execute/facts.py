@@ -57,6 +57,7 @@ def rollout_facts(
         keypoint_normal=f["keypoint_mat"][..., :, 2],
         keypoint_on_object=np.asarray(lay.keypoint_on_object, bool),
         keypoint_gap_m=f["keypoint_gap"],
+        keypoint_contact_dist_m=f["keypoint_contact_dist"],
         schedule=np.asarray(draft.contacts, float),
         power_pos_w=np.asarray(power_pos_w, float),
         residual=np.asarray(tau, float)[:, N_HINGE:],

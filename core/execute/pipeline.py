@@ -11,7 +11,7 @@ import numpy as np
 from core.execute.facts import result_arrays, rollout_facts
 from core.execute.losses import default_weights
 from core.methods import NET_METHODS
-from core.metrics import compute_metrics
+from core.metrics import compute_metrics, metric_settings
 from core.metrics.signals import positive_power_w
 
 
@@ -175,6 +175,7 @@ def execute(
             "nets": nd if uses_nets and nd != "float32" else precision,
         },
         **dict(sim.settings),
+        "metrics": metric_settings(),
         **extra,
         "timings_s": {k: round(v, 3) for k, v in timings.items()},
     }

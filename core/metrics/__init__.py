@@ -8,9 +8,18 @@ from core.metrics.outcome import (
     default_outcome_config,
     goal_reached_frame,
 )
-from core.metrics.report import CONTACT_TOL_M, EVENT_HALF_WIDTH, RolloutFacts, compute_metrics
+from core.metrics.report import (
+    CONTACT_DIST_TOL_M,
+    CONTACT_TOL_M,
+    EVENT_HALF_WIDTH,
+    RolloutFacts,
+    compute_metrics,
+    metric_settings,
+    realised_contact,
+)
 
 __all__ = [
+    "CONTACT_DIST_TOL_M",
     "CONTACT_TOL_M",
     "EVENT_HALF_WIDTH",
     "FAILURE_CLASSES",
@@ -21,4 +30,6 @@ __all__ = [
     "compute_metrics",
     "default_outcome_config",
     "goal_reached_frame",
+    "metric_settings",
+    "realised_contact",
 ]

@@ -20,8 +20,28 @@ from core.metrics.signals import (
     work_kj,
 )
 
-CONTACT_TOL_M = 0.005  # a keypoint within 5 mm of its partner counts as in contact
+CONTACT_TOL_M = 0.005  # the losses' touching gate: a keypoint's site within 5 mm of its partner
+# The metrics' realised-contact gate: a keypoint is in contact when the closest of its MuJoCo
+# contact pairs (feet: the 4 sole spheres / floor; palms: palm box / object) has dist <= this
+# (negative is penetration): with margin 0 the solver's contact acts exactly there. Unlike the
+# site-height gate (site within CONTACT_TOL_M) a sole hovering a few mm up does not count and a
+# foot on its heel or toes alone does. No positive tolerance: on wet_floor (C) both soles were
+# 0.2-0.6 mm in the air while skidding at 67-69 cm/s (a 1 mm tolerance counted it); the
+# kinematic draft (draft-only) plants its soles 1 mm into the floor and its palms 25 mm into
+# the box, so its scheduled contacts count too.
+CONTACT_DIST_TOL_M = 0.0
 EVENT_HALF_WIDTH = 15  # frames either side of an event (0.5 s at 30 Hz)
+
+
+def metric_settings() -> dict[str, str | float]:
+    """How the contact-dependent metrics were measured (a fresh dict for Result.settings)."""
+    return {
+        "contact_gate": "realised: min MuJoCo contact dist of the keypoint's pairs <= "
+        "contact_dist_tol_m (keypoint_contact_dist)",
+        "contact_dist_tol_m": CONTACT_DIST_TOL_M,
+        "slip": "peak tangential speed (feet vs world, palms vs the object) over intervals "
+        "scheduled and in contact at both ends",
+    }
 
 
 @dataclass(frozen=True)
@@ -47,7 +67,8 @@ class RolloutFacts:
     keypoint_pos_m: np.ndarray  # (T+1, M, 3)
     keypoint_normal: np.ndarray  # (T+1, M, 3)
     keypoint_on_object: np.ndarray  # (M,) bool
-    keypoint_gap_m: np.ndarray  # (T+1, M)
+    keypoint_gap_m: np.ndarray  # (T+1, M) site-to-partner geometric gap
+    keypoint_contact_dist_m: np.ndarray  # (T+1, M) min contact dist of the keypoint's pairs
     schedule: np.ndarray  # (T+1, M)
     power_pos_w: np.ndarray  # (T,)
     residual: np.ndarray  # (T, 6)
@@ -57,6 +78,11 @@ class RolloutFacts:
     platform_top_z_m: float
     events: dict[str, int] = field(default_factory=dict)
     stage_bound_frames: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+
+
+def realised_contact(f: RolloutFacts) -> np.ndarray:
+    """(T+1, M) bool: the keypoint's realised contact (CONTACT_DIST_TOL_M, metric_settings)."""
+    return np.asarray(f.keypoint_contact_dist_m) <= CONTACT_DIST_TOL_M
 
 
 def _finite_or(x: float, fallback: float) -> float:
@@ -79,7 +105,7 @@ def _event_signals(f: RolloutFacts, slip_m_s: np.ndarray) -> dict[str, np.ndarra
     }
     feet = ~palms
     foot_slip = np.concatenate([np.zeros((1, int(feet.sum()))), slip_m_s[:, feet]], axis=0)
-    stance = (f.schedule[:, feet] > 0.5) & (f.keypoint_gap_m[:, feet] < CONTACT_TOL_M)
+    stance = (f.schedule[:, feet] > 0.5) & realised_contact(f)[:, feet]
     stance_slip = np.max(np.where(stance, foot_slip, 0.0), axis=-1) * 100.0
     lift = int(f.events.get("lift_onset", 0))
     out["event/stance_slip_cm_s"] = event_window(stance_slip, min(lift, t), w)
@@ -123,7 +149,7 @@ def compute_metrics(
     slip = tangential_slip_speed_m_s(
         f.keypoint_pos_m, f.keypoint_normal, f.object_pose, f.keypoint_on_object, f.dt_s
     )
-    in_contact = f.keypoint_gap_m < CONTACT_TOL_M
+    in_contact = realised_contact(f)
     sched = f.schedule > 0.5
     lost = sched[:e] & ~in_contact[:e]
     goal_err = np.linalg.norm(f.object_pose[:e, 0:3] - f.goal_pos[None], axis=-1)

@@ -76,17 +76,27 @@ def tangential_slip_speed_m_s(
     return np.linalg.norm(v_t, axis=-1)
 
 
+def scheduled_slip_peak_at(
+    slip_m_s: np.ndarray, scheduled: np.ndarray, in_contact: np.ndarray
+) -> tuple[float, int, int]:
+    """(peak cm/s, interval k (frames k -> k+1), keypoint j) of scheduled_slip_peak_cm_s;
+    (0.0, -1, -1) when no interval counts."""
+    sched = np.asarray(scheduled) > 0.5
+    real = np.asarray(in_contact) > 0.5
+    mask = sched[1:] & sched[:-1] & real[1:] & real[:-1]
+    if not mask.any():
+        return 0.0, -1, -1
+    v = np.where(mask, slip_m_s, 0.0)
+    k, j = np.unravel_index(int(np.argmax(v)), v.shape)
+    return float(v[k, j] * 100.0), int(k), int(j)
+
+
 def scheduled_slip_peak_cm_s(
     slip_m_s: np.ndarray, scheduled: np.ndarray, in_contact: np.ndarray
 ) -> float:
     """Peak slip (cm/s) over intervals where a contact is both scheduled and realised at both
     ends. Args are (T, M) speeds and (T+1, M) 0/1 schedule and realised-contact flags."""
-    sched = np.asarray(scheduled) > 0.5
-    real = np.asarray(in_contact) > 0.5
-    mask = sched[1:] & sched[:-1] & real[1:] & real[:-1]
-    if not mask.any():
-        return 0.0
-    return float(np.max(np.where(mask, slip_m_s, 0.0)) * 100.0)
+    return scheduled_slip_peak_at(slip_m_s, scheduled, in_contact)[0]
 
 
 def positive_power_w(tau: np.ndarray, qvel: np.ndarray) -> np.ndarray:

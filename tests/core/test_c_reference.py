@@ -62,3 +62,29 @@ def test_on_frame_sees_each_control_step_state(sim_small):
     assert sorted(seen) == list(range(1, steps + 1))
     for k, qk in seen.items():
         np.testing.assert_array_equal(qk, out["qpos"][k])
+
+
+def test_c_frames_give_mjx_keypoint_contact_distances(sim_small):
+    # frames_c (MuJoCo C) must gate contacts as MJX's frame_facts does: standing (soles
+    # STAND_SINK_M = 2 mm in) and the whole body raised 4 mm (soles ~2 mm up: no contact).
+    import jax.numpy as jnp
+
+    from core.execute import layout
+    from core.execute.c_reference import frames_c
+    from core.execute.frames import frame_facts
+
+    sim = sim_small
+    lay = layout.make_layout(sim)
+    stand = np.asarray(sim.qpos_stand, float)
+    up = stand.copy()
+    up[2] += 0.004
+    qs = np.stack([stand, up])
+    c = frames_c(sim, qs, np.zeros((2, sim.mj_model.nv)))
+    for k, q in enumerate(qs):
+        d = layout._FORWARD["fn"](sim.mjx_model, jnp.asarray(q, jnp.float32))
+        mjx_kcd = np.asarray(frame_facts(lay, sim.mjx_model, d)["keypoint_contact_dist"])
+        np.testing.assert_allclose(c["keypoint_contact_dist"][k, :2], mjx_kcd[:2], atol=2e-5)
+    kcd = c["keypoint_contact_dist"][:, :2]
+    np.testing.assert_allclose(kcd - kcd[0], [[0, 0], [0.004, 0.004]], atol=1e-6)
+    assert (kcd[0] < 0).all() and (kcd[1] > 0).all() and c["finite"].all()
+    assert (c["nonfoot_floor"] == 0).all()

@@ -9,7 +9,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from core.metrics import RolloutFacts, compute_metrics, default_outcome_config
+from core.metrics import (
+    CONTACT_DIST_TOL_M,
+    RolloutFacts,
+    compute_metrics,
+    default_outcome_config,
+    metric_settings,
+)
 from core.metrics.signals import (
     positive_power_w,
     quat_angle_deg,
@@ -20,6 +26,7 @@ from core.metrics.signals import (
 )
 
 DT = 1.0 / 30.0
+EVENT_W = 15  # core.metrics.EVENT_HALF_WIDTH: the centre sample of an event window
 GOAL = np.array([2.2, 0.0, 1.15])
 IDENT = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -54,6 +61,7 @@ def _facts(t: int = 60, **over) -> RolloutFacts:
         keypoint_normal=normal,
         keypoint_on_object=np.array([False, False, True, True]),
         keypoint_gap_m=np.zeros((n, 4)),
+        keypoint_contact_dist_m=np.full((n, 4), -0.001),  # every pair 1 mm into its partner
         schedule=np.ones((n, 4)),
         power_pos_w=np.zeros(t),
         residual=np.zeros((t, 6)),
@@ -158,6 +166,43 @@ def test_foot_sliding_at_known_speed_gives_that_slip():
     sched[:, 0] = 0  # unscheduled contact: its slip is not counted
     m, _ = compute_metrics(_facts(keypoint_pos_m=kp, schedule=sched))
     assert m["phys/slip_peak_cm_s"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_slip_gate_is_the_realised_contact_not_the_site_height():
+    # The gate is the keypoint's closest MuJoCo contact distance, not its site's height.
+    kp = _facts().keypoint_pos_m.copy()
+    kp[:, 0, 0] = np.arange(61) * 1.5 * DT  # left foot skims +x at 1.5 m/s = 150 cm/s ...
+    gap = np.zeros((61, 4))
+    gap[:, 0] = 0.004  # ... its sole site 4 mm up (the old 5 mm site gate counted it) ...
+    dist = np.full((61, 4), -0.001)
+    dist[:, 0] = 0.004  # ... and its sole spheres 4 mm above the floor: no contact, no slip
+    m, ev = compute_metrics(
+        _facts(keypoint_pos_m=kp, keypoint_gap_m=gap, keypoint_contact_dist_m=dist)
+    )
+    assert m["phys/slip_peak_cm_s"] == pytest.approx(0.0, abs=1e-9)
+    assert np.max(ev["event/stance_slip_cm_s"]) == pytest.approx(0.0, abs=1e-9)
+    assert m["phys/contact_loss_share"] == pytest.approx(0.25)  # 1 of 4 scheduled contacts
+    # Right foot on its heel alone, sliding +x at 0.12 m/s: its sole site is 2 cm up (toe
+    # raised; the old gate missed it) while the heel sphere is 2 mm into the floor -> 12 cm/s.
+    kp = _facts().keypoint_pos_m.copy()
+    kp[:, 1, 0] = np.arange(61) * 0.12 * DT
+    gap = np.zeros((61, 4))
+    gap[:, 1] = 0.02
+    dist = np.full((61, 4), -0.001)
+    dist[:, 1] = -0.002
+    m, ev = compute_metrics(
+        _facts(keypoint_pos_m=kp, keypoint_gap_m=gap, keypoint_contact_dist_m=dist)
+    )
+    assert m["phys/slip_peak_cm_s"] == pytest.approx(12.0, rel=1e-9)
+    assert m["phys/contact_loss_share"] == pytest.approx(0.0)
+    assert ev["event/stance_slip_cm_s"][EVENT_W] == pytest.approx(12.0, rel=1e-9)
+    # the solver's contact: a heel sphere 0.1 mm in counts, 0.3 mm up (no contact force) not
+    for d, want in ((-1e-4, 12.0), (3e-4, 0.0)):
+        dist[:, 1] = d
+        m, _ = compute_metrics(_facts(keypoint_pos_m=kp, keypoint_contact_dist_m=dist))
+        assert m["phys/slip_peak_cm_s"] == pytest.approx(want, abs=1e-9)
+    assert metric_settings()["contact_dist_tol_m"] == CONTACT_DIST_TOL_M == 0.0
+    assert metric_settings() is not metric_settings()
 
 
 def test_palm_slip_is_relative_to_the_moving_object():

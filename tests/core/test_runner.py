@@ -50,6 +50,7 @@ def test_draft_only_result_is_complete_and_json_safe(draft_only, nominal_spec, t
     for key in ("solref", "solimp", "dt_s", "substeps", "solver", "packages", "method"):
         assert key in s
     assert s["packages"]["mujoco-mjx"] == "3.17.0"
+    assert s["metrics"]["contact_dist_tol_m"] == 0.0  # how slip's realised contact was gated
     assert s["precision"] == {"requested": "float32", "physics": "float32", "nets": "float32"}
     doc = json.loads(json.dumps(res.to_json(), allow_nan=False))
     assert doc["metrics"]["phys/failure_class"] == m["phys/failure_class"]
