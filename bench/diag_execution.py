@@ -13,7 +13,7 @@ law scored by core.metrics, --elliptic is a what-if on the C model's friction co
 Usage: python bench/diag_execution.py [--spec SPEC] [--bound BW] [--set KEY=VALUE ...] [--no-ff]
        [--json OUT] [--frames]
        [--grip] [--mjx] [--elliptic IMPRATIO] [--penetration M] [--grip-safety X]
-       [--flat-wrist SCALE [--flat-extra DEG]] [--wrist-kp SCALE] [--mass KG]
+       [--flat-wrist SCALE [--flat-extra DEG]] [--wrist-kp SCALE] [--mass KG] [--swing-along S]
 """
 
 from __future__ import annotations
@@ -85,6 +85,12 @@ def main() -> None:
         help="what-if: core.draft.solve_keys.GRASP_NEAR_SHARE (grip along the faces)",
     )
     ap.add_argument(
+        "--swing-along",
+        type=float,
+        metavar="S",
+        help="what-if: core.draft.footsteps.SWING_ALONG_SHARE (horizontal swing ends at S)",
+    )
+    ap.add_argument(
         "--grip-safety",
         type=float,
         metavar="X",
@@ -146,6 +152,7 @@ def main() -> None:
         spec = spec.model_copy(
             update={"object": spec.object.model_copy(update={"mass_kg": a.mass})}
         )
+    import core.draft.footsteps as footsteps
     import core.draft.solve_keys as solve_keys
     import core.draft.timeline as timeline
     import core.execute.init_ff as init_ff
@@ -154,6 +161,8 @@ def main() -> None:
         timeline.GRIP_PENETRATION_M = a.penetration
     if a.near_share is not None:
         solve_keys.GRASP_NEAR_SHARE = a.near_share
+    if a.swing_along is not None:
+        footsteps.SWING_ALONG_SHARE = a.swing_along
     if a.grip_safety is not None:
         init_ff.GRIP_SAFETY = a.grip_safety
     sim = build(spec)
@@ -167,6 +176,8 @@ def main() -> None:
     dkey += f"_p{timeline.GRIP_PENETRATION_M:g}"
     if solve_keys.GRASP_NEAR_SHARE != 0.0:
         dkey += f"_n{solve_keys.GRASP_NEAR_SHARE:g}"
+    if footsteps.SWING_ALONG_SHARE != 1.0:
+        dkey += f"_a{footsteps.SWING_ALONG_SHARE:g}"
     t0 = time.perf_counter()
     draft = _cached(Path(f"/tmp/exechoi_draft_{dkey}.pkl"), lambda: make_draft(sim))
     draft_s = time.perf_counter() - t0

@@ -16,6 +16,9 @@ from core.draft.profiles import minjerk, via_spline
 SWING_HEIGHT_M = 0.06
 SWING_SHARE = 0.7  # share of each step interval spent in single support (swing)
 SWAY_M = 0.02  # lateral pelvis shift toward the stance foot (mid-swing)
+# share of the swing over which the foot's horizontal minimum-jerk path completes (the rest is
+# pure descent onto the target); 1.0 = along and lift end together at touch-down
+SWING_ALONG_SHARE = 1.0
 MAX_TURN_PER_FRAME_RAD = math.radians(30.0)  # alternating steps: each foot turns <= 60 deg
 TURN_STEP_S = 0.42  # duration of one pivot step
 PIVOT_BACK_M = 0.15  # the pivot lies this far from the start toward the destination
@@ -144,7 +147,7 @@ def sample_walk(t: np.ndarray, t0: float, plan: StepPlan, foot_local: np.ndarray
         t_off, t_on = mid - half, mid + half
         s = (t - t_off) / (t_on - t_off)
         sel = t > t_off
-        prog = minjerk(s)[sel]
+        prog = minjerk(s / SWING_ALONG_SHARE)[sel]
         f = sw.foot
         feet[sel, f] = cur_pos[f] + (sw.pos - cur_pos[f]) * prog[:, None]
         fyaw[sel, f] = cur_yaw[f] + (sw.yaw - cur_yaw[f]) * prog
