@@ -114,6 +114,30 @@ def test_the_walk_keeps_its_pelvis_drop_on_bent_knees(nominal):
     assert vz.max() < 0.3, vz.max()
 
 
+def test_the_retreat_keeps_the_com_over_the_feet(nominal):
+    """After the release the hands withdraw with the feet planted; the whole-body COM stays
+    over the soles. Before the withdraw keyframe started from bent elbows with the pelvis held,
+    the straight-arm IK pulled the hands back by moving the pelvis 22 cm behind the feet (COM
+    10.9 cm outside the sole box) and the executed worker fell backward after placing the box;
+    with the palms' orientation free, an edge of a palm then swept 3 mm into the placed box."""
+    import mujoco
+
+    sim, d = nominal
+    assert d.diagnostics["balance"]["com_outside_support_retreat_m"] < 0.03
+    assert d.diagnostics["keyframes"]["withdraw"]["com_off_m"] < 0.1
+    # and the withdrawing palms keep clear of the placed box (an edge swept 3 mm into it)
+    m = sim.mj_model
+    data = mujoco.MjData(m)
+    box = m.geom("object_geom").id
+    gaps = []
+    for q in np.asarray(d.qpos)[d.events["release"] + 6 :]:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(m, data)
+        for palm in ("l_palm_geom", "r_palm_geom"):
+            gaps.append(mujoco.mj_geomDistance(m, data, m.geom(palm).id, box, 0.3, np.zeros(6)))
+    assert min(gaps) > 0.01, min(gaps)
+
+
 def test_palms_on_box_faces_while_grasped(nominal):
     _, d = nominal
     assert d.contacts[:, 2:].sum() > 30  # a real grasp interval, not an empty one
