@@ -19,7 +19,7 @@ from core.draft.plan import FOOT_LIFT_M, PALM_OPEN_M, Infeasible, TaskPlan
 
 SITE_TOL_M = 0.02  # a keyframe whose feet or palms miss by more is unreachable
 WITHDRAW_AHEAD_M = 0.10  # withdrawn palms: this far ahead of the sole centres
-RETREAT_COM_TOL_M = 0.03  # the lowered hands' keyframe: COM within this of the feet's centre
+RETREAT_COM_TOL_M = 0.03  # withdraw / lower keyframes: the COM within this of the feet's centre
 WITHDRAW_OUT_M = 0.05  # withdrawn palms: this much farther out to the sides than when opened
 WITHDRAW_ELBOW_RAD = 1.0  # the withdraw keyframe's IK starts from elbows bent this far
 HOLD_ROOT_TOL = np.array([0.01, 0.01, 0.01, 0.02, 0.02, 0.02])  # m, rad
@@ -176,7 +176,7 @@ def _retreat(r: _Runner, palms_open: tuple, rot1: np.ndarray, x: np.ndarray) -> 
         )
     try:  # the pelvis held over the feet (where the release left it) ...
         x = r.run("withdraw", place, tp.goal, rot1, (free["withdraw"], palms_open[1]), None,
-                  0.0, UPRIGHT_PRIOR, x0, hold_root=True)  # fmt: skip
+                  0.0, UPRIGHT_PRIOR, x0, hold_root=True, com_tol=RETREAT_COM_TOL_M)  # fmt: skip
     except Infeasible:  # ... unless the arms cannot withdraw that far without it
         x = r.run("withdraw", place, tp.goal, rot1, (free["withdraw"], palms_open[1]), None,
                   0.0, UPRIGHT_PRIOR, x0)  # fmt: skip
