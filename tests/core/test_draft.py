@@ -124,7 +124,7 @@ def test_the_retreat_keeps_the_com_over_the_feet(nominal):
 
     sim, d = nominal
     assert d.diagnostics["balance"]["com_outside_support_retreat_m"] < 0.03
-    assert d.diagnostics["keyframes"]["withdraw"]["com_off_m"] < 0.1
+    assert d.diagnostics["keyframes"]["withdraw"]["com_off_m"] < 0.05
     # and the withdrawing palms keep clear of the placed box (an edge swept 3 mm into it)
     m = sim.mj_model
     data = mujoco.MjData(m)
