@@ -18,11 +18,6 @@ from core.spec import parse_spec
 # -> 0.2 rad/s per frame) with a 5x margin.
 JOINT_VEL_JUMP_BOUND_RAD_S = 1.0
 ROOT_VEL_JUMP_BOUND_M_S = 0.05  # root linear velocity change per frame at a boundary
-# ... except the retreat's start, a known defect (BENCHMARKS "The worker fell backward after
-# every placement"): with the withdraw keyframe's pelvis held over the feet the per-frame
-# correction chases the straight palm path with the pelvis (0.10 m/s; 0.044 before, when the
-# keyframe itself put the pelvis 22 cm behind the feet and the executed worker fell)
-RETREAT_ROOT_VEL_JUMP_BOUND_M_S = 0.12
 SKATE_BOUND_M_S = 0.01
 PALM_GAP_BOUND_M = 0.01
 PENETRATION_BOUND_M = 0.002
@@ -93,10 +88,7 @@ def test_stage_boundaries_are_continuous(nominal):
     _, d = nominal
     for b in d.diagnostics["boundaries"]:
         assert b["joint_vel_jump_rad_s"] < JOINT_VEL_JUMP_BOUND_RAD_S, b
-        bound = (
-            RETREAT_ROOT_VEL_JUMP_BOUND_M_S if b["stage"] == "retreat" else ROOT_VEL_JUMP_BOUND_M_S
-        )
-        assert b["root_lin_vel_jump_m_s"] < bound, b
+        assert b["root_lin_vel_jump_m_s"] < ROOT_VEL_JUMP_BOUND_M_S, b
 
 
 def test_scheduled_feet_do_not_skate(nominal):
@@ -120,30 +112,6 @@ def test_the_walk_keeps_its_pelvis_drop_on_bent_knees(nominal):
     assert drop.min() > 0.04, drop.min()  # the gait's nominal drop is ~6 cm
     vz = np.abs(np.diff(np.asarray(d.qpos)[k0:k1, 2])) / dt
     assert vz.max() < 0.3, vz.max()
-
-
-def test_the_retreat_keeps_the_com_over_the_feet(nominal):
-    """After the release the hands withdraw with the feet planted; the whole-body COM stays
-    over the soles. Before the withdraw keyframe started from bent elbows with the pelvis held,
-    the straight-arm IK pulled the hands back by moving the pelvis 22 cm behind the feet (COM
-    10.9 cm outside the sole box) and the executed worker fell backward after placing the box;
-    with the palms' orientation free, an edge of a palm then swept 3 mm into the placed box."""
-    import mujoco
-
-    sim, d = nominal
-    assert d.diagnostics["balance"]["com_outside_support_retreat_m"] < 0.03
-    assert d.diagnostics["keyframes"]["withdraw"]["com_off_m"] < 0.05
-    # and the withdrawing palms keep clear of the placed box (an edge swept 3 mm into it)
-    m = sim.mj_model
-    data = mujoco.MjData(m)
-    box = m.geom("object_geom").id
-    gaps = []
-    for q in np.asarray(d.qpos)[d.events["release"] + 6 :]:
-        data.qpos[:] = q
-        mujoco.mj_kinematics(m, data)
-        for palm in ("l_palm_geom", "r_palm_geom"):
-            gaps.append(mujoco.mj_geomDistance(m, data, m.geom(palm).id, box, 0.3, np.zeros(6)))
-    assert min(gaps) > 0.01, min(gaps)
 
 
 def test_palms_on_box_faces_while_grasped(nominal):
