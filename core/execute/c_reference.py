@@ -128,24 +128,23 @@ def rollout_c(
 def frames_c(sim, qpos: np.ndarray, qvel: np.ndarray) -> dict[str, np.ndarray]:
     """Frames 0..H of recorded C states with the keys core.execute.facts.rollout_facts reads
     (as core.execute.frames.frame_facts gives them for MJX). One contact slot per explicit pair
-    (MuJoCo's pair order): the least dist of its active contacts, else the pair's geometric
-    distance (mj_geomDistance, capped at BIG_GAP_M), so a keypoint's contact distance is
-    continuous above the floor as MJX's sphere-plane dist is."""
-    from core.execute.frames import BIG_GAP_M
-    from core.execute.layout import _geom_groups
+    (MuJoCo's pair order, `c_layout`): the least dist of its active contacts, else the pair's
+    geometric distance (mj_geomDistance, capped at BIG_GAP_M), so a keypoint's contact distance
+    is continuous above the floor as MJX's sphere-plane dist is."""
+    from core.execute.frames import BIG_GAP_M, gaps_to_partners
 
     m = sim.mj_model
     d = mujoco.MjData(m)
-    pairs = np.stack([m.pair_geom1, m.pair_geom2], axis=1).astype(int)
-    groups = _geom_groups(m, pairs)
+    pairs = _pairs(m)
+    lay = c_layout(sim)
     slot = {frozenset(map(int, p)): i for i, p in enumerate(pairs)}
-    kp = np.asarray(sim.keypoint_site_ids)
-    obj_b, obj_g = m.body("object").id, m.geom("object_geom").id
+    kp = np.asarray(lay.keypoint_site_ids)
+    obj_b = lay.object_body_id
     n, fromto = len(qpos), np.zeros(6)
     dist = np.full((n, len(pairs)), np.nan)
     out = {"keypoint_pos": np.full((n, len(kp), 3), np.nan),
-           "keypoint_mat": np.full((n, len(kp), 3, 3), np.nan),
-           "keypoint_gap": np.full((n, len(kp)), np.nan)}  # fmt: skip
+           "keypoint_mat": np.full((n, len(kp), 3, 3), np.nan)}  # fmt: skip
+    obj_pos, obj_mat = np.full((n, 3), np.nan), np.full((n, 3, 3), np.nan)
     finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
     for k in np.nonzero(finite)[0]:
         d.qpos[:], d.qvel[:] = qpos[k], qvel[k]
@@ -158,16 +157,16 @@ def frames_c(sim, qpos: np.ndarray, qvel: np.ndarray) -> dict[str, np.ndarray]:
         for i in np.nonzero(np.isinf(dk))[0]:
             dk[i] = mujoco.mj_geomDistance(m, d, *map(int, pairs[i]), BIG_GAP_M, fromto)
         dist[k] = dk
-        pts = d.site_xpos[kp]
-        local = (pts - d.xpos[obj_b]) @ d.xmat[obj_b].reshape(3, 3)
-        q = np.abs(local) - m.geom_size[obj_g]
-        sdf = np.where((q <= 0).all(-1), q.max(-1), np.linalg.norm(np.maximum(q, 0), axis=-1))
-        out["keypoint_pos"][k] = pts
+        out["keypoint_pos"][k] = d.site_xpos[kp]
         out["keypoint_mat"][k] = d.site_xmat[kp].reshape(-1, 3, 3)
-        out["keypoint_gap"][k] = np.where([False, False, True, True], sdf, pts[:, 2])
+        obj_pos[k], obj_mat[k] = d.xpos[obj_b], d.xmat[obj_b].reshape(3, 3)
+    half = m.geom_size[lay.object_geom_id]
+    gap = gaps_to_partners(lay.keypoint_on_object, out["keypoint_pos"], obj_pos, obj_mat, half)
+    out["keypoint_gap"] = np.asarray(gap, dtype=float)
 
     def slot_min(slots) -> np.ndarray:
-        return dist[:, list(slots)].min(axis=1) if slots else np.full(n, BIG_GAP_M)
+        slots = [s for s in slots if s >= 0]
+        return dist[:, slots].min(axis=1) if slots else np.full(n, BIG_GAP_M)
 
     return {
         **out,
@@ -175,23 +174,30 @@ def frames_c(sim, qpos: np.ndarray, qvel: np.ndarray) -> dict[str, np.ndarray]:
         "qpos": qpos,
         "qvel": qvel,
         "contact_dist": dist,
-        "keypoint_contact_dist": np.stack([slot_min(s) for s in groups["keypoint_slots"]], 1),
-        "nonfoot_floor": (slot_min(groups["nonfoot_floor_slots"]) < 0).astype(float),
-        "object_floor": (slot_min(groups["object_floor_slots"]) < 0).astype(float),
+        "keypoint_contact_dist": np.stack([slot_min(s) for s in lay.keypoint_slots], 1),
+        "nonfoot_floor": (slot_min(lay.nonfoot_floor_slots) < 0).astype(float),
+        "object_floor": (slot_min(lay.object_floor_slots) < 0).astype(float),
     }
+
+
+def _pairs(m: mujoco.MjModel) -> np.ndarray:
+    return np.stack([m.pair_geom1, m.pair_geom2], axis=1).astype(int)
+
+
+def c_layout(sim):
+    """The Layout of a SimModel with MuJoCo C's contact slots (one per explicit pair, in pair
+    order, as frames_c records them); needs no MJX call."""
+    from core.execute.layout import make_layout
+
+    return make_layout(sim, geom_pairs=_pairs(sim.mj_model))
 
 
 def score_c(sim, draft, out: dict[str, np.ndarray]):
     """core.metrics.compute_metrics of a rollout_c run (frames_c): (metrics, events, facts)."""
-    from types import SimpleNamespace
-
     from core.execute.facts import rollout_facts
     from core.metrics import compute_metrics
 
-    # rollout_facts reads only these three of a Layout (make_layout needs an MJX forward)
-    lay = SimpleNamespace(object_qpos_adr=int(sim.object_qpos_adr),
-                          keypoint_on_object=(False, False, True, True),
-                          hinge_qpos_adr=tuple(int(i) for i in sim.hinge_qpos_adr))  # fmt: skip
+    lay = c_layout(sim)
     frames = frames_c(sim, out["qpos"], out["qvel"])
     f = rollout_facts(sim, lay, draft, frames, tau=out["tau"], power_pos_w=out["power_pos_w"])
     metrics, events = compute_metrics(f)

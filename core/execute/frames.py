@@ -49,10 +49,14 @@ def keypoint_gaps(lay: Layout, m: Any, d: Any) -> jax.Array:
     the object's box surface. Continuous, unlike MJX's placeholder dist of far-apart pairs."""
     pts = d.site_xpos[np.asarray(lay.keypoint_site_ids)]
     c, r = d.xpos[lay.object_body_id], d.xmat[lay.object_body_id]
-    half = m.geom_size[lay.object_geom_id]
-    local = jnp.einsum("ji,mj->mi", r, pts - c)
-    on_obj = np.asarray(lay.keypoint_on_object)
-    return jnp.where(on_obj, box_sdf(local, half), pts[:, 2])
+    return gaps_to_partners(lay.keypoint_on_object, pts, c, r, m.geom_size[lay.object_geom_id])
+
+
+def gaps_to_partners(on_object, pts, obj_pos, obj_mat, half) -> jax.Array:
+    """keypoint_gaps from arrays, batched over leading axes: pts (..., M, 3), object position
+    (..., 3) and rotation (..., 3, 3) in the world, box half sizes (3,)."""
+    local = jnp.einsum("...ji,...mj->...mi", obj_mat, pts - obj_pos[..., None, :])
+    return jnp.where(np.asarray(on_object), box_sdf(local, half), pts[..., 2])
 
 
 def frame_facts(lay: Layout, m: Any, d: Any) -> dict[str, jax.Array]:

@@ -10,10 +10,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from core.model import KEYPOINTS
+
 N_HINGE = 29
 N_RESIDUAL = 6
 FOOT_KEYPOINTS = ("l_foot", "r_foot")
 PALM_KEYPOINTS = ("l_palm", "r_palm")
+# per keypoint of core.model.KEYPOINTS: is its partner the object (palms) or the floor (feet)?
+KEYPOINT_ON_OBJECT: tuple[bool, ...] = tuple(k in PALM_KEYPOINTS for k in KEYPOINTS)
 SURFACES = ("pickup", "platform")
 ROOT_HOLD_M = 0.02
 ROOT_HOLD_RAD = 0.05
@@ -161,11 +165,14 @@ def stand_data(sim: Any) -> Any:
     return _FORWARD["fn"](sim.mjx_model, jnp.asarray(sim.qpos_stand, jnp.float32))
 
 
-def make_layout(sim: Any, d_stand: Any = None) -> Layout:
-    """Index tables of a SimModel (one mjx.forward at the stand pose gives the contact slots)."""
+def make_layout(sim: Any, d_stand: Any = None, geom_pairs: np.ndarray | None = None) -> Layout:
+    """Index tables of a SimModel. The contact slots are MJX's (one mjx.forward at the stand
+    pose gives their order), or those of `geom_pairs` (e.g. MuJoCo C's explicit pairs, with no
+    MJX call) where given."""
     mj = sim.mj_model
-    d = stand_data(sim) if d_stand is None else d_stand
-    geom_pairs = np.asarray(d._impl.contact.geom)
+    if geom_pairs is None:
+        d = stand_data(sim) if d_stand is None else d_stand
+        geom_pairs = np.asarray(d._impl.contact.geom)
     groups = _geom_groups(mj, geom_pairs)
     width = max(1, max(len(s) for s in groups["keypoint_slots"]))
     kp_slots = tuple(tuple(s) + (-1,) * (width - len(s)) for s in groups["keypoint_slots"])
@@ -183,7 +190,7 @@ def make_layout(sim: Any, d_stand: Any = None) -> Layout:
         object_geom_id=int(sim.geom_ids["object_geom"]),
         pelvis_body_id=int(pelvis),
         keypoint_site_ids=tuple(int(i) for i in sim.keypoint_site_ids),
-        keypoint_on_object=(False, False, True, True),
+        keypoint_on_object=KEYPOINT_ON_OBJECT,
         track_body_ids=track,
         keypoint_slots=kp_slots,
         nonfoot_floor_slots=groups["nonfoot_floor_slots"],

@@ -84,7 +84,33 @@ def test_c_frames_give_mjx_keypoint_contact_distances(sim_small):
         d = layout._FORWARD["fn"](sim.mjx_model, jnp.asarray(q, jnp.float32))
         mjx_kcd = np.asarray(frame_facts(lay, sim.mjx_model, d)["keypoint_contact_dist"])
         np.testing.assert_allclose(c["keypoint_contact_dist"][k, :2], mjx_kcd[:2], atol=2e-5)
+        mjx_gap = np.asarray(frame_facts(lay, sim.mjx_model, d)["keypoint_gap"])
+        np.testing.assert_allclose(c["keypoint_gap"][k], mjx_gap, atol=1e-5)  # feet and palms
     kcd = c["keypoint_contact_dist"][:, :2]
     np.testing.assert_allclose(kcd - kcd[0], [[0, 0], [0.004, 0.004]], atol=1e-6)
     assert (kcd[0] < 0).all() and (kcd[1] > 0).all() and c["finite"].all()
     assert (c["nonfoot_floor"] == 0).all()
+
+
+def test_c_layout_classifies_the_same_geom_pairs_as_the_mjx_layout(sim_small):
+    # the C slots are MuJoCo's explicit pairs in pair order, MJX's its contact list: the slot
+    # numbers differ, the geom pairs each group names must not
+    from core.execute import layout
+    from core.execute.c_reference import c_layout
+
+    sim = sim_small
+    m = sim.mj_model
+    mjx_lay = layout.make_layout(sim)
+    c_lay = c_layout(sim)
+    mjx_pairs = np.asarray(layout.stand_data(sim)._impl.contact.geom)
+    c_pairs = np.stack([m.pair_geom1, m.pair_geom2], axis=1)
+
+    def named(pairs, slots):
+        return {frozenset(map(int, pairs[s])) for s in slots if s >= 0}
+
+    assert c_lay.keypoint_on_object == mjx_lay.keypoint_on_object == (False, False, True, True)
+    for field in ("nonfoot_floor_slots", "object_floor_slots", "clearance_slots",
+                  "object_support_slots", "grip_slots"):  # fmt: skip
+        assert named(c_pairs, getattr(c_lay, field)) == named(mjx_pairs, getattr(mjx_lay, field))
+    for c_s, mjx_s in zip(c_lay.keypoint_slots, mjx_lay.keypoint_slots, strict=True):
+        assert named(c_pairs, c_s) == named(mjx_pairs, mjx_s) != set()
