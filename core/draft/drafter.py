@@ -81,9 +81,12 @@ def _correct_all(sim, tl, root_shift=None, root_free=None) -> tuple[np.ndarray, 
             free, w = tl.palm_free[k], float(tl.palm_weight[k])
             for i, n in enumerate(("l_palm", "r_palm")):
                 targets[n] = (tl.palm_pos[k, i], None if free else tl.palm_rot[k, i], w)
-        for limb, adr in tab.qadr.items():  # an untargeted limb eases back to its nominal
-            if limb not in targets:
-                q[adr] = nominal[adr] + UNTARGETED_DECAY * prev_delta[adr]
+        for limb, adr in tab.qadr.items():  # an untargeted limb eases back to its nominal,
+            if limb not in targets:  # within its joints' ranges (unclipped, a nominal moving
+                # toward a limit carried the eased correction past it: the retreat's elbows
+                # straightened 10 deg beyond 0 and the executed arms tripped the 5 deg check)
+                q[adr] = np.clip(nominal[adr] + UNTARGETED_DECAY * prev_delta[adr],
+                                 tab.lo[limb], tab.hi[limb])  # fmt: skip
         # where the balance pass shifts the pelvis only the limbs move; elsewhere (shift ~0:
         # the walk, the platform) the correction may move the pelvis too, as without the pass
         # (held at 0 everywhere, the planted feet skated 1.8 cm/s in the carry)

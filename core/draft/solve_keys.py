@@ -19,6 +19,9 @@ from core.draft.plan import FOOT_LIFT_M, PALM_OPEN_M, Infeasible, TaskPlan
 
 SITE_TOL_M = 0.02  # a keyframe whose feet or palms miss by more is unreachable
 WITHDRAW_AHEAD_M = 0.10  # withdrawn palms: this far ahead of the sole centres
+RETREAT_COM_TOL_M = 0.03  # withdraw / lower keyframes: the COM within this of the feet's centre
+WITHDRAW_OUT_M = 0.05  # withdrawn palms: this much farther out to the sides than when opened
+WITHDRAW_ELBOW_RAD = 1.0  # the withdraw keyframe's IK starts from elbows bent this far
 HOLD_ROOT_TOL = np.array([0.01, 0.01, 0.01, 0.02, 0.02, 0.02])  # m, rad
 # palm centres this share of the half depth toward the worker (negative: away from the worker).
 # Session 4 measured -0.2 (3 cm away: the executed squeeze sits on the palms' wrist edge, on the
@@ -99,13 +102,15 @@ class _Runner:
         self.report: dict = {}
 
     def run(self, name, frame, box_pos, box_rot, palms, full_rot, load, prior, x0,
-            hold_root=False) -> np.ndarray:  # fmt: skip
+            hold_root=False, com_tol=None) -> np.ndarray:  # fmt: skip
         kf, tp = self.kf, self.tp
         pb = kf.base(frame, box_pos, box_rot, tp.box_half, prior)
         if hold_root:  # only the arms open/close: the root stays where x0 has it
             pb["lo"][:6] = np.maximum(pb["lo"][:6], x0[:6] - HOLD_ROOT_TOL)
             pb["hi"][:6] = np.minimum(pb["hi"][:6], x0[:6] + HOLD_ROOT_TOL)
         kf.set_feet(pb, point_to_local(frame, tp.feet(frame)), kf.facts.foot_rot)
+        if com_tol is not None:  # a static stance: the COM nearer the middle of the feet
+            pb["com_tol"] = np.array(com_tol)
         kf.set_palms(pb, point_to_local(frame, palms[0]), rot_to_local(frame, palms[1]),
                      full_rot, load)  # fmt: skip
         x, info = kf.solve(pb, x0)
@@ -155,13 +160,30 @@ def _retreat(r: _Runner, palms_open: tuple, rot1: np.ndarray, x: np.ndarray) -> 
     local = point_to_local(place, palms_open[0])
     local[:, 0] = min(local[:, 0].min(), tp.foot_local[:, 0].mean() + WITHDRAW_AHEAD_M)
     local[:, 2] += 0.03
+    # and out to the sides: with its orientation free the palm turns as the elbow bends, and
+    # an edge of it swept 3-7 mm into the placed box's face on the way back
+    mid_y = point_to_local(place, tp.goal)[1]
+    local[:, 1] += np.sign(local[:, 1] - mid_y) * WITHDRAW_OUT_M
     free = {"withdraw": point_to_world(place, local)}
-    x = r.run("withdraw", place, tp.goal, rot1, (free["withdraw"], palms_open[1]), None, 0.0,
-              UPRIGHT_PRIOR, x)  # fmt: skip
+    # start from bent elbows: at a straight elbow the palm's distance to the shoulder has no
+    # first-order dependence on the elbow angle, and Gauss-Newton pulled the hands back by
+    # moving the pelvis instead (the nominal's withdraw keyframe had the COM 22 cm behind the
+    # feet, and the executed worker fell backward after the release)
+    x0 = x.copy()
+    for side in ("l", "r"):
+        x0[6 + r.kf.hinge(f"{side}_elbow_flex")] = max(
+            x0[6 + r.kf.hinge(f"{side}_elbow_flex")], WITHDRAW_ELBOW_RAD
+        )
+    try:  # the pelvis held over the feet (where the release left it) ...
+        x = r.run("withdraw", place, tp.goal, rot1, (free["withdraw"], palms_open[1]), None,
+                  0.0, UPRIGHT_PRIOR, x0, hold_root=True, com_tol=RETREAT_COM_TOL_M)  # fmt: skip
+    except Infeasible:  # ... unless the arms cannot withdraw that far without it
+        x = r.run("withdraw", place, tp.goal, rot1, (free["withdraw"], palms_open[1]), None,
+                  0.0, UPRIGHT_PRIOR, x0)  # fmt: skip
     local[:, 2] = min(local[:, 2].min() - 0.2, 0.45 * r.kf.sim.stature_m)
     free["lower"] = point_to_world(place, local)
     r.run("lower", place, tp.goal, rot1, (free["lower"], palms_open[1]), None, 0.0,
-          UPRIGHT_PRIOR, x)  # fmt: skip
+          UPRIGHT_PRIOR, x, com_tol=RETREAT_COM_TOL_M)  # fmt: skip
     return free
 
 

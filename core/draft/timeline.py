@@ -21,6 +21,7 @@ RISE_SHARE = 0.66  # the box is halfway from the lift to the carry pose here
 PLACE_SETTLE_SHARE = 0.95  # the box reaches the goal here; the rest of `place` is a settle
 PALM_RAMP_S = 0.3  # the correction takes over / releases the palms over this time
 RETREAT_SHARES = (0.45, 0.75)  # withdraw, lower keyframes (share of the retreat)
+LOWER_EASE_SHARE = 0.4  # the retreating palm targets ease out over this last share of the lowering
 RAISE_SPAN = (0.25, 0.70)  # share of the carry over which the box rises to clear the platform
 GRIP_PENETRATION_M = 0.025  # held palms are targeted this far inside the faces: the tracking PD
 # error itself is the squeeze a friction grip needs (targets on the faces gave ~10 N per palm and
@@ -111,7 +112,8 @@ def _palm_path(t, sp: StagePlan, box, box_quat, grasp, t_grasp: float, free_palm
     """Palm targets: palm-in-box poses on the box path, opened by PALM_OPEN_M before the grasp
     and during release; in the retreat the open palms follow a Cartesian path back over the
     worker's side of the surface edge and down (release -> withdraw -> lower), orientation
-    free, before the arms hang. Returns (pos (K,2,3), rot (K,2,3,3), active, free)."""
+    free, before the arms hang (the targets let go late in the lowering). Returns
+    (pos (K,2,3), rot (K,2,3,3), active, free, weight)."""
     box_rot = np.array([quat_rot(q) for q in box_quat])
     palm_pos = box[:, None, :] + np.einsum("kij,pj->kpi", box_rot, grasp["rel_pos"])
     palm_rot = np.einsum("kij,pjl->kpil", box_rot, grasp["rel_rot"])
@@ -132,7 +134,13 @@ def _palm_path(t, sp: StagePlan, box, box_quat, grasp, t_grasp: float, free_palm
     path = np.array([palm_pos[max(end - 1, 0)], free_palms["withdraw"], free_palms["lower"]])
     sel = t > r1
     palm_pos[sel] = via_spline(t[sel], kt, path.reshape(3, -1)).reshape(-1, 2, 3)
-    weight = minjerk((t - g0) / PALM_RAMP_S) * (1.0 - minjerk((t - kt[-1]) / PALM_RAMP_S + 1))
+    # eased out over the last LOWER_EASE_SHARE of the lowering only: eased out over the whole
+    # PALM_RAMP_S before the lower keyframe (0.3 s, about all of a 0.6-0.75 scaled retreat's
+    # lowering), the hands followed the joint-space blend withdraw -> lower, which swings them
+    # forward, and a palm passed 0.1 mm from the platform edge in the nominal and 2.7 cm into it
+    # at dt = 1/15 s (the e2e viewer's draft)
+    ramp = min(PALM_RAMP_S, LOWER_EASE_SHARE * (kt[-1] - kt[-2]))
+    weight = minjerk((t - g0) / PALM_RAMP_S) * (1.0 - minjerk((t - kt[-1]) / ramp + 1))
     return palm_pos, palm_rot, (t >= g0) & (t <= kt[-1]), t > r1, weight
 
 
