@@ -19,6 +19,11 @@ GRASP_CLOSE_SHARE = 0.25  # share of grasp_lift spent closing the palms onto the
 LIFT_CLEAR_SHARE = 0.4
 RISE_SHARE = 0.66  # the box is halfway from the lift to the carry pose here
 PLACE_SETTLE_SHARE = 0.95  # the box reaches the goal here; the rest of `place` is a settle
+# the place's box segments (arrival -> above the goal -> goal) get time in proportion to
+# length ** PLACE_TIME_EXPONENT (0.5: equal peak acceleration of their minimum-jerk profiles;
+# 0 = equal times, as before session 11, which pushed the ~20 cm reach-out through in a third of
+# the stage at ~5 m/s^2 while the executed pelvis lagged 9 cm behind, so the box landed short)
+PLACE_TIME_EXPONENT = 1.0
 PALM_RAMP_S = 0.3  # the correction takes over / releases the palms over this time
 RETREAT_SHARES = (0.45, 0.75)  # withdraw, lower keyframes (share of the retreat)
 LOWER_EASE_SHARE = 0.4  # the retreating palm targets ease out over this last share of the lowering
@@ -48,8 +53,19 @@ class Timeline:
     walk_drop_m: np.ndarray  # (K,) the walk's pelvis drop (footsteps.walk_drop_m; 0 outside)
 
 
-def _segments(t, sp: StagePlan, keys, n_place: int, walk_offset) -> list[np.ndarray]:
+def place_shares(via) -> np.ndarray:
+    """(len(via),) the shares of `place` at which the box passes its waypoints: 0 at arrival,
+    PLACE_SETTLE_SHARE at the goal, each segment's time ∝ its length ** PLACE_TIME_EXPONENT."""
+    via = np.asarray(via, float)
+    seg = np.linalg.norm(np.diff(via, axis=0), axis=1)
+    w = np.maximum(seg, 1e-3) ** PLACE_TIME_EXPONENT
+    return PLACE_SETTLE_SHARE * np.concatenate([[0.0], np.cumsum(w) / w.sum()])
+
+
+def _segments(t, sp: StagePlan, keys, place_via, walk_offset) -> list[np.ndarray]:
     """Nominal local x(t) of each stage over the whole time axis (held outside the stage)."""
+    n_place = len(place_via) - 1
+    shares = place_shares(place_via)
     last = f"place_{n_place - 1}"
     r0, r1 = RAISE_SPAN
     out = []
@@ -64,7 +80,7 @@ def _segments(t, sp: StagePlan, keys, n_place: int, walk_offset) -> list[np.ndar
                            (LIFT_CLEAR_SHARE, "lift"), (RISE_SHARE, "rise"), (1, "carry")],
             "carry": [(0, "carry"), (r0, "carry"), (r1, "carry_end"), (1, "carry_end")],
             "place": [(0, "carry_end")]
-            + [((i + 1) * PLACE_SETTLE_SHARE / n_place, f"place_{i}") for i in range(n_place)]
+            + [(float(shares[i + 1]), f"place_{i}") for i in range(n_place)]
             + [(1, last)],
             "release": [(0, last), (1, "release")],
             "retreat": [(0, "release"), (RETREAT_SHARES[0], "withdraw"),
@@ -101,8 +117,7 @@ def _box_path(t, sp: StagePlan, tp: TaskPlan, walk) -> tuple[np.ndarray, np.ndar
     sel = (t > c0) & (t <= c1)
     for k in np.nonzero(sel)[0]:
         box[k] = point_to_world(walk.frame[k], local[k])
-    n = len(tp.place_via)
-    kt = p0 + np.array([i * PLACE_SETTLE_SHARE / (n - 1) for i in range(n)]) * (p1 - p0)
+    kt = p0 + place_shares(tp.place_via) * (p1 - p0)
     sel = t > c1
     box[sel] = via_spline(t[sel], kt, np.array(tp.place_via))
     quat = np.array([mat_quat(rz(float(a)) @ rot0) for a in yaw])
@@ -150,7 +165,7 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
     c0, _ = sp.span("carry")
     drop = walk_drop_m(facts.leg_length_m, steps.step_length_m) if steps.swings else 0.0
     walk = sample_walk(t, c0, steps, tp.foot_local, drop)
-    segs = _segments(t, sp, keys, len(tp.place_via) - 1, walk.offset)
+    segs = _segments(t, sp, keys, tp.place_via, walk.offset)
     w = blend_weights(t, sp.bounds_s, np.full(len(sp.names) - 1, BLEND_WINDOW_S))
     x_local = np.einsum("kn,nkd->kd", w, np.array(segs))
     box, box_quat, ev = _box_path(t, sp, tp, walk)
