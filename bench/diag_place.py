@@ -92,6 +92,7 @@ class Probe:
 
         m = self.m
         fn, fsum, util, mu_c = [0.0, 0.0], np.zeros(3), 0.0, np.nan
+        tors, tors_cap = [0.0, 0.0], [0.0, 0.0]  # torsional moment about the normals, capacity
         for i in range(d.ncon):
             c = d.contact[i]
             g = (int(c.geom1), int(c.geom2))
@@ -105,6 +106,9 @@ class Probe:
             if g[1] != self.obj_g:
                 f = -f
             mu_c = float(c.friction[0])
+            if m.geom_condim[g[0]] >= 4 or c.dim >= 4:
+                tors[side] += float(self.f6[3])
+                tors_cap[side] += float(c.friction[2]) * float(self.f6[0])
             util = max(util, float(np.linalg.norm(self.f6[1:3]) / max(mu_c * self.f6[0], 1e-9)))
             fn[side] += float(self.f6[0])
             fsum += f
@@ -117,6 +121,8 @@ class Probe:
             "util": util,
             "mu": mu_c,
             "quat": d.qpos[self.oa + 3 : self.oa + 7].copy(),
+            "tors": tors,
+            "tors_cap": tors_cap,
         }
 
 
@@ -218,6 +224,8 @@ def analyse(spec, sim, draft, out, probe, every: int, start: int | None):
             "hand_dz": float(hand_e[k, 2]),
             "tilt_deg": [round(float(x), 2) for x in tilt],
             "palm_roll_deg": [round(x, 2) for x in proll],
+            "torsion_nm": [round(x, 2) for x in r["tors"]],
+            "torsion_cap_nm": [round(x, 2) for x in r["tors_cap"]],
             "fn": [round(x, 1) for x in fn],
             "need_h": float(np.linalg.norm(need[k, :2])),
             "need_v": float(need[k, 2]),

@@ -66,13 +66,16 @@ class Walk:
 
 def gait_for_speed(speed_m_s: float, stature_m: float, dist_m: float) -> tuple[float, float, int]:
     """(step length m, cadence steps/s, steps) to cover `dist_m`: preferred cadence
-    ≈ 1.3 + 0.6·v steps/s, step = v / cadence capped at 0.30·stature, then shortened so an
-    integer number of steps covers the distance exactly."""
+    ≈ 1.3 + 0.6·v steps/s, step = v / cadence; the integer number of steps nearest to
+    distance / that step (at least enough for steps ≤ 0.30·stature) covers the distance exactly.
+    (Rounding up instead turned a walk of 1.03 preferred steps into two half steps at twice the
+    cadence: 3.5 steps/s, a 0.2 s swing, the pelvis lurching at 1.1 m/s and ±4.9 m/s².)"""
     d = abs(dist_m)
     if d < 1e-3:
         return 0.0, 0.0, 0
-    step_pref = min(speed_m_s / (1.3 + 0.6 * speed_m_s), 0.30 * stature_m)
-    n = max(1, math.ceil(d / step_pref - 1e-9))
+    cap = 0.30 * stature_m
+    step_pref = min(speed_m_s / (1.3 + 0.6 * speed_m_s), cap)
+    n = max(1, math.floor(d / step_pref + 0.5), math.ceil(d / cap - 1e-9))
     return d / n, speed_m_s * n / d, n
 
 

@@ -20,9 +20,10 @@ LIFT_CLEAR_SHARE = 0.4
 RISE_SHARE = 0.66  # the box is halfway from the lift to the carry pose here
 PLACE_SETTLE_SHARE = 0.95  # the box reaches the goal here; the rest of `place` is a settle
 # the place's box segments (arrival -> above the goal -> goal) get time in proportion to
-# length ** PLACE_TIME_EXPONENT (0.5: equal peak acceleration of their minimum-jerk profiles;
-# 0 = equal times, as before session 11, which pushed the ~20 cm reach-out through in a third of
-# the stage at ~5 m/s^2 while the executed pelvis lagged 9 cm behind, so the box landed short)
+# length ** PLACE_TIME_EXPONENT (1: ∝ length; 0.5: equal peak acceleration of their
+# minimum-jerk profiles; 0 = equal times, as before, which pushed the ~20 cm reach-out through
+# in a third of the stage at ~5 m/s² while the executed pelvis lagged 9 cm behind; BENCHMARKS
+# "The family trials' box landed short")
 PLACE_TIME_EXPONENT = 1.0
 PALM_RAMP_S = 0.3  # the correction takes over / releases the palms over this time
 RETREAT_SHARES = (0.45, 0.75)  # withdraw, lower keyframes (share of the retreat)

@@ -1,0 +1,50 @@
+"""Module A's walk timing and the place's timing: pure functions (no model, fast)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.draft.footsteps import gait_for_speed
+from core.draft.timeline import PLACE_SETTLE_SHARE, PLACE_TIME_EXPONENT, place_shares
+
+STATURE_M = 1.75
+
+
+def test_a_walk_just_over_one_preferred_step_is_one_step_not_two_half_steps():
+    """The eval family's 10.4 kg trial walks 0.478 m after its pivot at 0.843 m/s (preferred
+    step 0.467 m): two 0.239 m steps at 3.5 steps/s made the drafted pelvis lurch at 1.1 m/s and
+    the carried box pitch out of level (BENCHMARKS "The family trials' box landed short")."""
+    step, cadence, n = gait_for_speed(0.843, STATURE_M, 0.478)
+    assert n == 1
+    assert step == pytest.approx(0.478)
+    assert cadence == pytest.approx(0.843 / 0.478)
+
+
+@pytest.mark.parametrize("speed", [0.4, 0.63, 0.84, 1.2, 1.6])
+def test_gait_covers_the_distance_near_the_preferred_cadence(speed):
+    cap = 0.30 * STATURE_M
+    pref_step = min(speed / (1.3 + 0.6 * speed), cap)
+    for dist in np.linspace(0.05, 4.0, 80):
+        step, cadence, n = gait_for_speed(speed, STATURE_M, float(dist))
+        assert n >= 1
+        assert n * step == pytest.approx(dist)
+        assert step <= cap + 1e-9
+        assert step * cadence == pytest.approx(speed)  # the transport speed is kept
+        n_near = max(1, int(np.floor(dist / pref_step + 0.5)))
+        if dist >= pref_step and dist / n_near <= cap:  # (the cap may need more steps)
+            assert n == n_near
+            # at most 4/3 of the preferred cadence (rounding the step count up allowed 2x)
+            assert cadence <= 4.0 / 3.0 * (speed / pref_step) + 1e-9
+    assert gait_for_speed(speed, STATURE_M, 0.0) == (0.0, 0.0, 0)
+
+
+def test_place_shares_give_the_long_reach_out_more_time():
+    arrive = np.array([1.95, 0.0, 1.20])
+    above = np.array([2.15, 0.0, 1.20])  # 20 cm out over the platform
+    goal = np.array([2.15, 0.0, 1.15])  # 5 cm down
+    s = place_shares([arrive, above, goal])
+    assert s[0] == 0.0 and s[-1] == pytest.approx(PLACE_SETTLE_SHARE)
+    assert np.all(np.diff(s) > 0)
+    if PLACE_TIME_EXPONENT > 0:
+        assert s[1] - s[0] > s[2] - s[1]
