@@ -69,6 +69,34 @@ def _box_sdf(p: np.ndarray, c: np.ndarray, rot: np.ndarray, half: np.ndarray) ->
     return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
 
 
+def palm_roll_in_box(sim, qpos: np.ndarray, k0: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each palm's orientation relative to the box against its pose at frame k0 (the grasp):
+    roll (deg) of its finger axis about the grip axis (the box axis nearest the palm normal at
+    k0; the rotation the held box turns by in the hands) and the tilt (deg) of its normal off
+    that axis. Returns ((K, 2), (K, 2)) in (l_palm, r_palm) order."""
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    a = sim.object_qpos_adr
+    ids = [sim.site_ids[n] for n in ("l_palm", "r_palm")]
+    rel = np.empty((len(qpos), 2, 3, 3))  # palm frame in the box frame
+    box = np.empty(9)
+    for k, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mju_quat2Mat(box, q[a + 3 : a + 7])
+        rel[k] = box.reshape(3, 3).T @ d.site_xmat[ids].reshape(2, 3, 3)
+    roll, tilt = np.empty((len(qpos), 2)), np.empty((len(qpos), 2))
+    for p in range(2):
+        ax = np.zeros(3)
+        i = int(np.argmax(np.abs(rel[k0, p, :, 2])))
+        ax[i] = np.sign(rel[k0, p, i, 2])
+        f = rel[:, p, :, 1] - np.outer(rel[:, p, :, 1] @ ax, ax)  # finger axis off the grip axis
+        f0 = f[k0]
+        roll[:, p] = np.degrees(np.arctan2(np.cross(f0, f) @ ax, f @ f0))
+        tilt[:, p] = np.degrees(np.arccos(np.clip(rel[:, p, :, 2] @ ax, -1.0, 1.0)))
+    return roll, tilt
+
+
 def diagnostics(sim, draft, tl) -> dict:
     """Boundary velocity jumps, foot skate while on, clearance, palm-box gap, goal error."""
     dt = float(draft.t_s[1] - draft.t_s[0])
@@ -106,5 +134,8 @@ def diagnostics(sim, draft, tl) -> dict:
             np.degrees(quat_angle_rad(draft.qpos[-1, a + 3 : a + 7], draft.goal_quat))
         ),
     }
+    k0, k1 = draft.events["lift_onset"], draft.events["release"]
+    roll, _ = palm_roll_in_box(sim, draft.qpos, k0)
+    out["max_palm_roll_in_box_deg"] = float(np.abs(roll[k0:k1]).max())  # the held box stays put
     out.update(_clearance(sim, draft))
     return out

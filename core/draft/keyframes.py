@@ -16,6 +16,12 @@ from core.draft.ik import MAX_OBSTACLES, N_X, IkGeometry, IkProblem, geom_points
 IK_ITERS = 40
 FOOT_POS_W, FOOT_ROT_W = 30000.0, 1000.0
 PALM_POS_W, PALM_ROT_W = 30000.0, 300.0
+# the held palms' roll about their normals, as a share of the normals' weight. It was 0.1 (the
+# wrists lack forearm pronation): the straight-armed hold then rolled the hands 65 deg against
+# the box at the 1.40 m platform, and the executed box turned with them (BENCHMARKS "Why the
+# high platform's box turns in the hands"); the grasp now takes the roll the place needs
+# (solve_keys._grasp), so the hold can keep it
+PALM_ROLL_SHARE = 0.3
 CLEAR_MARGIN_M, CLEAR_W = 0.015, 3000.0
 LIMIT_MARGIN_RAD = 0.06  # keyframes keep off the joint limits: slack for the per-frame correction
 
@@ -141,12 +147,13 @@ class Keyframer:
         pb["com_w"] = np.array(300.0)
 
     @staticmethod
-    def set_palms(pb: dict, palm_pos, palm_rot, full_rot: bool, load_kg: float) -> None:
+    def set_palms(pb: dict, palm_pos, palm_rot, full_rot: bool, load_kg: float,
+                  roll_share: float = PALM_ROLL_SHARE) -> None:  # fmt: skip
         pb["pos_target"][2:4], pb["pos_w"][2:4] = palm_pos, PALM_POS_W
         pb["rot_target"][2:4] = palm_rot
-        # the palm normal; holding the box (full_rot) also loosely the roll about it (the wrists
-        # lack forearm pronation: a rigid palm-in-box orientation is often out of reach)
-        pb["rot_w"][2:4] = [0.1 * PALM_ROT_W if full_rot else 0.0, 0.0, PALM_ROT_W]
+        # the palm normal; holding the box (full_rot) also the roll about it, at roll_share of
+        # the normal's weight (the box turns in the hands by what the roll misses)
+        pb["rot_w"][2:4] = [roll_share * PALM_ROT_W if full_rot else 0.0, 0.0, PALM_ROT_W]
         if full_rot is None:  # free hands (withdrawn after release): position only
             pb["rot_w"][2:4] = 0.0
         pb["load_mass"] = np.array(load_kg)

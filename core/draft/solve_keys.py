@@ -14,7 +14,13 @@ from core.draft.frames import (
     rot_to_world,
     rz,
 )
-from core.draft.keyframes import TECHNIQUE_PRIOR, UPRIGHT_PRIOR, Keyframer, x_from_qpos
+from core.draft.keyframes import (
+    PALM_ROLL_SHARE,
+    TECHNIQUE_PRIOR,
+    UPRIGHT_PRIOR,
+    Keyframer,
+    x_from_qpos,
+)
 from core.draft.plan import FOOT_LIFT_M, PALM_OPEN_M, Infeasible, TaskPlan
 
 SITE_TOL_M = 0.02  # a keyframe whose feet or palms miss by more is unreachable
@@ -31,6 +37,19 @@ HOLD_ROOT_TOL = np.array([0.01, 0.01, 0.01, 0.02, 0.02, 0.02])  # m, rad
 # tilted the box more; not kept (BENCHMARKS.md "Execution physics (session 4)")
 GRASP_NEAR_SHARE = 0.0
 PALMS = ("l_palm", "r_palm")
+# the grasp's pull toward the place's palm roll (of the normals' weight): gentle, then firm where
+# the gentle pull leaves more than GRASP_ROLL_TOL_RAD of it (the squat then goes deep)
+GRASP_ROLL_SHARES = (1.0,)
+GRASP_ROLL_TOL_RAD = float(np.radians(40.0))
+GRASP_ROLL_PARTS = (1.0, 0.75, 0.5, 0.25)  # of the place's roll, tried in turn at the grasp
+ROLL_FALLBACK = (0.1,)  # held roll shares tried in turn where a pose misses its sites
+# the grasp aims this far past the place's straight-armed roll: the elbows there keep some bend
+# (held at the limit, the arms left the walk's long step no slack and a stance foot skated)
+PLACE_ROLL_SLACK_RAD = float(np.radians(10.0))
+# a grasp squatting deeper than this reaches through a crouch with the pelvis back (the knees
+# swept into the pick-up surface on the straight path from the stand)
+CROUCH_KNEE_RAD = float(np.radians(90.0))
+CROUCH_BACK_M = 0.12
 
 
 def world_qpos(sim, frame: np.ndarray, x_local: np.ndarray, base: np.ndarray) -> np.ndarray:
@@ -102,8 +121,11 @@ class _Runner:
         self.report: dict = {}
 
     def run(self, name, frame, box_pos, box_rot, palms, full_rot, load, prior, x0,
-            hold_root=False, com_tol=None) -> np.ndarray:  # fmt: skip
+            hold_root=False, roll_share=PALM_ROLL_SHARE, loosen=True,
+            com_tol=None) -> np.ndarray:  # fmt: skip
         kf, tp = self.kf, self.tp
+        starts = x0 if isinstance(x0, tuple) else (x0,)
+        x0 = starts[0]
         pb = kf.base(frame, box_pos, box_rot, tp.box_half, prior)
         if hold_root:  # only the arms open/close: the root stays where x0 has it
             pb["lo"][:6] = np.maximum(pb["lo"][:6], x0[:6] - HOLD_ROOT_TOL)
@@ -111,14 +133,22 @@ class _Runner:
         kf.set_feet(pb, point_to_local(frame, tp.feet(frame)), kf.facts.foot_rot)
         if com_tol is not None:  # a static stance: the COM nearer the middle of the feet
             pb["com_tol"] = np.array(com_tol)
-        kf.set_palms(pb, point_to_local(frame, palms[0]), rot_to_local(frame, palms[1]),
-                     full_rot, load)  # fmt: skip
-        x, info = kf.solve(pb, x0)
-        err = info["site_err_m"]
+        # a held roll the pose cannot keep is loosened rather than missing the sites
+        for share in (roll_share, *[s for s in ROLL_FALLBACK if loosen and s < roll_share]):
+            kf.set_palms(pb, point_to_local(frame, palms[0]), rot_to_local(frame, palms[1]),
+                         full_rot, load, share)  # fmt: skip
+            # from each start; the cheapest that reaches its sites (else the closest)
+            sols = [kf.solve(pb, s) for s in starts]
+            x, info = min(sols, key=lambda s: (s[1]["site_err_m"].max() > SITE_TOL_M,
+                                               float(s[1]["cost"])))  # fmt: skip
+            err = info["site_err_m"]
+            if err.max() <= SITE_TOL_M or not full_rot:
+                break
         self.report[name] = {"feet_err_m": float(err[:2].max()),
                              "palm_err_m": float(err[2:].max()),
                              "com_off_m": float(info["com_off_m"]),
-                             "min_clear_m": float(info["min_clear_m"])}  # fmt: skip
+                             "min_clear_m": float(info["min_clear_m"]),
+                             "palm_roll_share": float(share) if full_rot else 0.0}  # fmt: skip
         if err.max() > SITE_TOL_M:
             which = "hands" if err[2:].max() >= err[:2].max() else "feet"
             raise Infeasible(
@@ -130,8 +160,47 @@ class _Runner:
         return x
 
 
+def _roll_about_normals(rel_a: np.ndarray, rel_b: np.ndarray) -> np.ndarray:
+    """(2,) rad: each palm's turn about its own normal (site z) from pose rel_a to rel_b."""
+    d = np.einsum("pji,pjk->pik", rel_a, rel_b)
+    return np.arctan2(d[:, 1, 0], d[:, 0, 0])
+
+
+def _rz_local(rel: np.ndarray, roll: np.ndarray) -> np.ndarray:
+    c, s = np.cos(roll), np.sin(roll)
+    turn = np.zeros((len(roll), 3, 3))
+    turn[:, 0, 0], turn[:, 0, 1], turn[:, 1, 0], turn[:, 1, 1], turn[:, 2, 2] = c, -s, s, c, 1
+    return np.einsum("pij,pjk->pik", rel, turn)
+
+
+def _place_roll(r: _Runner, stand: np.ndarray, rel_pos: np.ndarray, rel_rot: np.ndarray):
+    """(2,) rad: the roll about the palm normals, from the palm-in-box poses `rel_rot`, that the
+    hold over the platform does not shed when pulled toward rel_rot's (the arrival above the
+    platform and the place waypoints, upright, each from the stand pose). The place is the
+    hold's hard end: the arms are high and straight with the wrist deviation at its limit (elbow
+    flexion only adds to the roll there), while low in the lift and the carry the elbows bend to
+    match it. An over-estimate (LM from straight arms: nominal 49 deg where the chained
+    keyframes need ~25), so the grasp pulls gently first (GRASP_ROLL_SHARES)."""
+    tp, kf = r.tp, r.kf
+    mass = kf.sim.spec.object.resolved_mass_kg()
+    rot1 = rz(tp.turn_rad) @ quat_rot(tp.box_quat)
+    rolls = []
+    for i, p in enumerate(tp.place_via[:-1]):
+        palms = _palm_targets(p, rot1, rel_pos, rel_rot)
+        x = r.run(f"probe_{i}", tp.place_frame, p, rot1, palms, True, mass, UPRIGHT_PRIOR, stand,
+                  roll_share=1.0)  # fmt: skip
+        del r.keys[f"probe_{i}"], r.report[f"probe_{i}"]
+        _, sr = _sites(kf.sim, world_qpos(kf.sim, tp.place_frame, x, kf.sim.qpos_stand))
+        rolls.append(_roll_about_normals(rel_rot, np.einsum("ji,pjk->pik", rot1, sr)))
+    rolls = np.array(rolls)
+    return rolls[np.argmax(np.abs(rolls).max(1))]
+
+
 def _grasp(r: _Runner, stand: np.ndarray, prior: dict) -> tuple[np.ndarray, dict]:
-    """Grasp keyframe (palms on the side faces, normals only), then the palm-in-box poses."""
+    """Grasp keyframe: palms on the side faces (normals only), then again with their roll about
+    the normals turned to what the place needs (_place_roll; as far as the pick-up allows: the
+    squat then rolls the fingers forward with an upright trunk and deep knees), then the
+    palm-in-box poses."""
     sim, tp = r.kf.sim, r.tp
     rot0 = quat_rot(tp.box_quat)
     face, axis = grasp_faces(tp)
@@ -142,6 +211,32 @@ def _grasp(r: _Runner, stand: np.ndarray, prior: dict) -> tuple[np.ndarray, dict
     x = r.run("grasp", tp.pick_frame, tp.box0, rot0, palm0, False, 0.0, prior, x0)
     sp, sr = _sites(sim, world_qpos(sim, tp.pick_frame, x, sim.qpos_stand))
     rel_pos = (sp - tp.box0) @ rot0  # palm-in-box poses, snapped onto the faces
+    rel_pos[:, int(axis)] = face[:, int(axis)]
+    rel_rot = np.einsum("ji,pjk->pik", rot0, sr)
+    roll = _place_roll(r, stand, rel_pos, rel_rot)
+    roll += np.sign(roll) * PLACE_ROLL_SLACK_RAD
+    x_free, best = x, (np.inf, x, r.report["grasp"])
+    for share in GRASP_ROLL_SHARES:  # gentle first: the firm pull squats deep
+        for part in GRASP_ROLL_PARTS:  # as much of the roll as the pick-up reaches
+            palm1 = _palm_targets(tp.box0, rot0, rel_pos, _rz_local(rel_rot, part * roll))
+            try:
+                x = r.run("grasp", tp.pick_frame, tp.box0, rot0, palm1, True, 0.0, prior, x_free,
+                          roll_share=share, loosen=False)  # fmt: skip
+            except Infeasible:
+                continue
+            _, sr = _sites(sim, world_qpos(sim, tp.pick_frame, x, sim.qpos_stand))
+            got = _roll_about_normals(rel_rot, np.einsum("ji,pjk->pik", rot0, sr))
+            miss = float(np.abs(roll - got).max())
+            if miss < best[0]:
+                best = (miss, x, {**r.report["grasp"], "roll_share": share, "place_roll_part": part,
+                                  "place_roll_miss_deg": float(np.degrees(miss))})  # fmt: skip
+            break
+        if best[0] <= GRASP_ROLL_TOL_RAD:
+            break
+    _, x, r.report["grasp"] = best
+    r.keys["grasp"] = x
+    sp, sr = _sites(sim, world_qpos(sim, tp.pick_frame, x, sim.qpos_stand))
+    rel_pos = (sp - tp.box0) @ rot0
     rel_pos[:, int(axis)] = face[:, int(axis)]
     # the open palms (pre-grasp) sit unshifted along the faces and slide to the shifted grip
     # while closing: the shifted open pose is farther than the straight arm reaches, and the
@@ -205,17 +300,21 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
     pre_pos, pre_rot = palms(tp.box0, rot0, PALM_OPEN_M)
     pre = (pre_pos + grasp["open_shift"] @ rot0.T, pre_rot)
     r.run("pregrasp", pick, tp.box0, rot0, pre, True, 0.0, lift_prior, x, hold_root=True)
+    if x[6 + kf.hinge("l_knee_flex")] > CROUCH_KNEE_RAD:
+        r.keys["crouch"] = 0.5 * (stand + r.keys["pregrasp"])
+        r.keys["crouch"][0] -= CROUCH_BACK_M
     lift_box = tp.box0 + np.array([0, 0, 0.05])
     x = r.run("lift", pick, lift_box, rot0, palms(lift_box, rot0), True, mass, lift_prior, x)
     carry_box = pick_carry_box(tp)
     rise_box = 0.5 * (lift_box + carry_box)
     x = r.run("rise", pick, rise_box, rot0, palms(rise_box, rot0), True, mass, lift_prior, x)
     # upright keyframes start from the stand pose (from the lift pose LM stays crouched)
+    # ... or from the lift's bent arms: the held roll may need them (solve_keys._grasp)
     x = r.run("carry", pick, carry_box, rot0, palms(carry_box, rot0), True, mass,
-              UPRIGHT_PRIOR, stand)  # fmt: skip
+              UPRIGHT_PRIOR, (stand, x))  # fmt: skip
     arrive = tp.place_via[0]
     x = r.run("carry_end", place, arrive, rot1, palms(arrive, rot1), True, mass,
-              UPRIGHT_PRIOR, x)  # fmt: skip
+              UPRIGHT_PRIOR, (x, stand))  # fmt: skip
     for i, p in enumerate(tp.place_via[1:]):
         x = r.run(f"place_{i}", place, p, rot1, palms(p, rot1), True, mass, UPRIGHT_PRIOR, x)
     opened = palms(tp.goal, rot1, PALM_OPEN_M)

@@ -75,7 +75,8 @@ def _segments(t, sp: StagePlan, keys, place_via, walk_offset) -> list[np.ndarray
         dur = b - a
         seq = {
             "approach": [(0, "stand"), (1, "stand")],
-            "reach": [(0, "stand"), (1, "pregrasp")],
+            "reach": [(0, "stand"), (0.6, "crouch"), (1, "pregrasp")] if "crouch" in keys
+            else [(0, "stand"), (1, "pregrasp")],
             "grasp_lift": [(0, "pregrasp"), (GRASP_CLOSE_SHARE, "grasp"),
                            (LIFT_CLEAR_SHARE, "lift"), (RISE_SHARE, "rise"), (1, "carry")],
             "carry": [(0, "carry"), (r0, "carry"), (r1, "carry_end"), (1, "carry_end")],

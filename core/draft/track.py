@@ -53,13 +53,14 @@ def limb_table(sim, ranges_rad: np.ndarray) -> LimbTable:
     return LimbTable(**out)
 
 
-AXIS_W = {"foot": (1.5, 1.5, 1.5), "palm": (0.1, 0.0, 1.0)}  # soles flat; palm normals
+# soles flat; palm normals and (keyframes.PALM_ROLL_SHARE) their roll: the held box stays square
+AXIS_W = {"foot": (1.5, 1.5, 1.5), "palm": (0.3, 0.0, 1.0)}
 
 
 def _rot_err(cur: np.ndarray, tgt: np.ndarray, w) -> np.ndarray:
     """Small-angle rotation (world) taking `cur`'s weighted axes onto `tgt`'s (both 3x3):
-    feet keep their full orientation, palms their normal (and loosely their x axis), as the
-    keyframe IK does."""
+    feet keep their full orientation, palms their normal and their x axis, as the keyframe IK
+    does."""
     return 0.5 * sum(w[i] * np.cross(cur[:, i], tgt[:, i]) for i in range(3))
 
 

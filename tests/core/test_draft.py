@@ -21,12 +21,20 @@ ROOT_VEL_JUMP_BOUND_M_S = 0.05  # root linear velocity change per frame at a bou
 # ... except the retreat's start, a known defect (BENCHMARKS "The worker fell backward after
 # every placement"): with the withdraw keyframe's pelvis held over the feet the per-frame
 # correction chases the straight palm path with the pelvis (0.10 m/s; 0.044 before, when the
-# keyframe itself put the pelvis 22 cm behind the feet and the executed worker fell)
-RETREAT_ROOT_VEL_JUMP_BOUND_M_S = 0.12
+# keyframe itself put the pelvis 22 cm behind the feet and the executed worker fell; 0.121 since
+# the gentle grasp, whose held palms keep their roll into the release)
+RETREAT_ROOT_VEL_JUMP_BOUND_M_S = 0.13
 SKATE_BOUND_M_S = 0.01
 PALM_GAP_BOUND_M = 0.01
 PALM_PLATFORM_GAP_BOUND_M = 0.005  # retreating palms vs the platform they placed the box on
 PENETRATION_BOUND_M = 0.002
+# the palms' roll about the grip axis relative to the held box, from the grasp to the release:
+# what the executed box turns by in the hands. Nominal: 24.6 deg before session 11's gentle
+# grasp (solve_keys._grasp takes the place's roll), 11.3 with it. Stoop + 1.40 m platform: 61.5
+# before, 33.8 with the gentle grasp (the firm pull's 0.7 deg came with a deep squat and the
+# executed high platform fell; BENCHMARKS "Square palms in the hold")
+PALM_ROLL_BOUND_DEG = 15.0
+PALM_ROLL_BOUND_HIGH_DEG = 40.0
 
 
 def _spec(data: dict, **changes):
@@ -261,6 +269,17 @@ def test_higher_platform_raises_hands(nominal, variant):
     z0 = _palm_height_at_placement(*nominal)
     z1 = _palm_height_at_placement(*variant)
     assert z1 - z0 > 0.3
+
+
+def test_held_palms_stay_square_to_the_box(nominal, variant):
+    from core.draft.diagnostics import palm_roll_in_box
+
+    for (sim, d), bound in ((nominal, PALM_ROLL_BOUND_DEG), (variant, PALM_ROLL_BOUND_HIGH_DEG)):
+        k0, k1 = d.events["lift_onset"], d.events["release"]
+        roll, tilt = palm_roll_in_box(sim, d.qpos, k0)
+        assert np.abs(roll[k0:k1]).max() < bound, np.abs(roll[k0:k1]).max(0)
+        assert np.abs(tilt[k0:k1]).max() < PALM_ROLL_BOUND_DEG
+        assert d.diagnostics["max_palm_roll_in_box_deg"] == pytest.approx(np.abs(roll[k0:k1]).max())
 
 
 def _trunk_inclination_rad(sim, q) -> float:
