@@ -93,7 +93,7 @@ def _correct_all(sim, tl, root_shift=None, root_free=None) -> tuple[np.ndarray, 
         root_w = ROOT_W if root_shift is None else ROOT_W * float(root_free[k])
         # in the walk the legs take the pelvis drop: its height stays (almost) the nominal's
         axes = np.array([1.0, 1.0, ROOT_Z_SHARE if tl.walk_drop_m[k] > 0 else 1.0])
-        out[k], errs[k] = correct_frame(m, d, tab, q, targets, root_w * axes)
+        out[k], errs[k] = correct_frame(m, d, tab, q, targets, root_w * axes, tl.palm_roll_share)
         prev_delta = out[k] - nominal
     return out, errs
 

@@ -40,6 +40,13 @@ PALMS = ("l_palm", "r_palm")
 # the grasp's pull toward the place's palm roll (of the normals' weight): gentle, then firm where
 # the gentle pull leaves more than GRASP_ROLL_TOL_RAD of it (the squat then goes deep)
 GRASP_ROLL_SHARES = (1.0,)
+# the rolled grasp only where the place's estimated roll (_place_roll, before the slack) exceeds
+# this: the 1.40 m platform 92.5 deg; the nominal family 42-49 deg, whose box the rolled grasp
+# (palm finger axis held at 45 deg to the box edges through the hold) let slide down the palms
+# and turn in them at the walk's deceleration (BENCHMARKS "The gentle grasp drops the family's
+# box"). Below it the grasp stays as solved (normals only) and the held roll at FIRM_ROLL_SHARE.
+GRASP_ROLL_MIN_RAD = float(np.radians(70.0))
+FIRM_ROLL_SHARE = 0.1
 GRASP_ROLL_TOL_RAD = float(np.radians(40.0))
 GRASP_ROLL_PARTS = (1.0, 0.75, 0.5, 0.25)  # of the place's roll, tried in turn at the grasp
 ROLL_FALLBACK = (0.1,)  # held roll shares tried in turn where a pose misses its sites
@@ -119,11 +126,13 @@ class _Runner:
         self.kf, self.tp = kf, tp
         self.keys: dict[str, np.ndarray] = {}
         self.report: dict = {}
+        self.roll_share = PALM_ROLL_SHARE  # the held palms' roll weight (FIRM_ROLL_SHARE unrolled)
 
     def run(self, name, frame, box_pos, box_rot, palms, full_rot, load, prior, x0,
-            hold_root=False, roll_share=PALM_ROLL_SHARE, loosen=True,
+            hold_root=False, roll_share=None, loosen=True,
             com_tol=None) -> np.ndarray:  # fmt: skip
         kf, tp = self.kf, self.tp
+        roll_share = self.roll_share if roll_share is None else roll_share
         starts = x0 if isinstance(x0, tuple) else (x0,)
         x0 = starts[0]
         pb = kf.base(frame, box_pos, box_rot, tp.box_half, prior)
@@ -214,6 +223,14 @@ def _grasp(r: _Runner, stand: np.ndarray, prior: dict) -> tuple[np.ndarray, dict
     rel_pos[:, int(axis)] = face[:, int(axis)]
     rel_rot = np.einsum("ji,pjk->pik", rot0, sr)
     roll = _place_roll(r, stand, rel_pos, rel_rot)
+    est_deg = float(np.degrees(np.abs(roll).max()))
+    if np.abs(roll).max() < GRASP_ROLL_MIN_RAD:  # the firm grasp: as solved, roll held loosely
+        r.roll_share = FIRM_ROLL_SHARE
+        r.report["grasp"] = {**r.report["grasp"], "place_roll_est_deg": est_deg, "rolled": False}
+        shift = face.copy()
+        shift[:, int(axis)] = 0.0
+        return x, {"rel_pos": rel_pos, "rel_rot": rel_rot, "open_shift": -shift, "rolled": False,
+                   "hold_roll_share": FIRM_ROLL_SHARE}  # fmt: skip
     roll += np.sign(roll) * PLACE_ROLL_SLACK_RAD
     x_free, best = x, (np.inf, x, r.report["grasp"])
     for share in GRASP_ROLL_SHARES:  # gentle first: the firm pull squats deep
@@ -234,6 +251,7 @@ def _grasp(r: _Runner, stand: np.ndarray, prior: dict) -> tuple[np.ndarray, dict
         if best[0] <= GRASP_ROLL_TOL_RAD:
             break
     _, x, r.report["grasp"] = best
+    r.report["grasp"] = {**r.report["grasp"], "place_roll_est_deg": est_deg, "rolled": True}
     r.keys["grasp"] = x
     sp, sr = _sites(sim, world_qpos(sim, tp.pick_frame, x, sim.qpos_stand))
     rel_pos = (sp - tp.box0) @ rot0
@@ -244,7 +262,7 @@ def _grasp(r: _Runner, stand: np.ndarray, prior: dict) -> tuple[np.ndarray, dict
     shift = face.copy()
     shift[:, int(axis)] = 0.0
     return x, {"rel_pos": rel_pos, "rel_rot": np.einsum("ji,pjk->pik", rot0, sr),
-               "open_shift": -shift}  # fmt: skip
+               "open_shift": -shift, "rolled": True, "hold_roll_share": PALM_ROLL_SHARE}  # fmt: skip
 
 
 def _retreat(r: _Runner, palms_open: tuple, rot1: np.ndarray, x: np.ndarray) -> dict:
@@ -300,7 +318,8 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
     pre_pos, pre_rot = palms(tp.box0, rot0, PALM_OPEN_M)
     pre = (pre_pos + grasp["open_shift"] @ rot0.T, pre_rot)
     r.run("pregrasp", pick, tp.box0, rot0, pre, True, 0.0, lift_prior, x, hold_root=True)
-    if x[6 + kf.hinge("l_knee_flex")] > CROUCH_KNEE_RAD:
+    rolled = grasp["rolled"]
+    if rolled and x[6 + kf.hinge("l_knee_flex")] > CROUCH_KNEE_RAD:
         r.keys["crouch"] = 0.5 * (stand + r.keys["pregrasp"])
         r.keys["crouch"][0] -= CROUCH_BACK_M
     lift_box = tp.box0 + np.array([0, 0, 0.05])
@@ -311,10 +330,10 @@ def solve_keyframes(kf: Keyframer, tp: TaskPlan) -> tuple[dict[str, np.ndarray],
     # upright keyframes start from the stand pose (from the lift pose LM stays crouched)
     # ... or from the lift's bent arms: the held roll may need them (solve_keys._grasp)
     x = r.run("carry", pick, carry_box, rot0, palms(carry_box, rot0), True, mass,
-              UPRIGHT_PRIOR, (stand, x))  # fmt: skip
+              UPRIGHT_PRIOR, (stand, x) if rolled else stand)  # fmt: skip
     arrive = tp.place_via[0]
     x = r.run("carry_end", place, arrive, rot1, palms(arrive, rot1), True, mass,
-              UPRIGHT_PRIOR, (x, stand))  # fmt: skip
+              UPRIGHT_PRIOR, (x, stand) if rolled else x)  # fmt: skip
     for i, p in enumerate(tp.place_via[1:]):
         x = r.run(f"place_{i}", place, p, rot1, palms(p, rot1), True, mass, UPRIGHT_PRIOR, x)
     opened = palms(tp.goal, rot1, PALM_OPEN_M)

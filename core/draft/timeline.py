@@ -52,6 +52,7 @@ class Timeline:
     events_s: dict[str, float]
     gait: dict
     walk_drop_m: np.ndarray  # (K,) the walk's pelvis drop (footsteps.walk_drop_m; 0 outside)
+    palm_roll_share: float | None = None  # the held palms' roll weight (solve_keys._grasp)
 
 
 def place_shares(via) -> np.ndarray:
@@ -197,4 +198,5 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
         ev,
         gait,
         -walk.offset[:, 2],
+        grasp.get("hold_roll_share"),
     )

@@ -90,6 +90,7 @@ def correct_frame(
     q: np.ndarray,
     targets: dict[str, tuple[np.ndarray, np.ndarray | None, float]],
     root_w: float | np.ndarray = ROOT_W,
+    palm_roll_w: float | None = None,
 ) -> tuple[np.ndarray, float]:
     """Weighted damped least squares on the targeted limbs' hinges plus the root translation
     (weight ROOT_W, or (3,) per axis: the pelvis shifts, e.g. lowers, only where the limbs alone
@@ -127,7 +128,10 @@ def correct_frame(
             if rot is None:  # position only
                 e_r = np.zeros(3)
             else:
-                e_r = _rot_err(d.site_xmat[s].reshape(3, 3), rot, AXIS_W[limb[2:]])
+                aw = AXIS_W[limb[2:]]
+                if palm_roll_w is not None and limb.endswith("palm"):
+                    aw = (palm_roll_w, *aw[1:])
+                e_r = _rot_err(d.site_xmat[s].reshape(3, 3), rot, aw)
             worst = max(worst, float(np.linalg.norm(e_p)))
             mujoco.mj_jacSite(m, d, jp, jr, s)
             rot_w = 0.0 if rot is None else ROT_WEIGHT_M
