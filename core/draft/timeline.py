@@ -25,6 +25,11 @@ PLACE_SETTLE_SHARE = 0.95  # the box reaches the goal here; the rest of `place` 
 # in a third of the stage at ~5 m/s² while the executed pelvis lagged 9 cm behind; BENCHMARKS
 # "The family trials' box landed short")
 PLACE_TIME_EXPONENT = 1.0
+# ... except after the rolled grasp (solve_keys.GRASP_ROLL_MIN_RAD: the 1.40 m platform), whose
+# box still turns ~30 deg in the hands: there the equal split (0) let the lowering square it to
+# 8 deg by the release (success 272, 1.0 cm); timed by length it was released 22 deg off and
+# tipped (6.9 cm)
+ROLLED_PLACE_TIME_EXPONENT = 0.0
 PALM_RAMP_S = 0.3  # the correction takes over / releases the palms over this time
 RETREAT_SHARES = (0.45, 0.75)  # withdraw, lower keyframes (share of the retreat)
 LOWER_EASE_SHARE = 0.4  # the retreating palm targets ease out over this last share of the lowering
@@ -55,19 +60,20 @@ class Timeline:
     palm_roll_share: float | None = None  # the held palms' roll weight (solve_keys._grasp)
 
 
-def place_shares(via) -> np.ndarray:
+def place_shares(via, exponent: float = PLACE_TIME_EXPONENT) -> np.ndarray:
     """(len(via),) the shares of `place` at which the box passes its waypoints: 0 at arrival,
     PLACE_SETTLE_SHARE at the goal, each segment's time ∝ its length ** PLACE_TIME_EXPONENT."""
     via = np.asarray(via, float)
     seg = np.linalg.norm(np.diff(via, axis=0), axis=1)
-    w = np.maximum(seg, 1e-3) ** PLACE_TIME_EXPONENT
+    w = np.maximum(seg, 1e-3) ** exponent
     return PLACE_SETTLE_SHARE * np.concatenate([[0.0], np.cumsum(w) / w.sum()])
 
 
-def _segments(t, sp: StagePlan, keys, place_via, walk_offset) -> list[np.ndarray]:
+def _segments(t, sp: StagePlan, keys, place_via, walk_offset,
+              exponent: float = PLACE_TIME_EXPONENT) -> list[np.ndarray]:  # fmt: skip
     """Nominal local x(t) of each stage over the whole time axis (held outside the stage)."""
     n_place = len(place_via) - 1
-    shares = place_shares(place_via)
+    shares = place_shares(place_via, exponent)
     last = f"place_{n_place - 1}"
     r0, r1 = RAISE_SPAN
     out = []
@@ -96,7 +102,8 @@ def _segments(t, sp: StagePlan, keys, place_via, walk_offset) -> list[np.ndarray
     return out
 
 
-def _box_path(t, sp: StagePlan, tp: TaskPlan, walk) -> tuple[np.ndarray, np.ndarray, dict]:
+def _box_path(t, sp: StagePlan, tp: TaskPlan, walk,
+              exponent: float = PLACE_TIME_EXPONENT) -> tuple[np.ndarray, np.ndarray, dict]:  # fmt: skip
     g0, g1 = sp.span("grasp_lift")
     c0, c1 = sp.span("carry")
     p0, p1 = sp.span("place")
@@ -119,7 +126,7 @@ def _box_path(t, sp: StagePlan, tp: TaskPlan, walk) -> tuple[np.ndarray, np.ndar
     sel = (t > c0) & (t <= c1)
     for k in np.nonzero(sel)[0]:
         box[k] = point_to_world(walk.frame[k], local[k])
-    kt = p0 + place_shares(tp.place_via) * (p1 - p0)
+    kt = p0 + place_shares(tp.place_via, exponent) * (p1 - p0)
     sel = t > c1
     box[sel] = via_spline(t[sel], kt, np.array(tp.place_via))
     quat = np.array([mat_quat(rz(float(a)) @ rot0) for a in yaw])
@@ -167,10 +174,11 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
     c0, _ = sp.span("carry")
     drop = walk_drop_m(facts.leg_length_m, steps.step_length_m) if steps.swings else 0.0
     walk = sample_walk(t, c0, steps, tp.foot_local, drop)
-    segs = _segments(t, sp, keys, tp.place_via, walk.offset)
+    expo = ROLLED_PLACE_TIME_EXPONENT if grasp.get("rolled") else PLACE_TIME_EXPONENT
+    segs = _segments(t, sp, keys, tp.place_via, walk.offset, expo)
     w = blend_weights(t, sp.bounds_s, np.full(len(sp.names) - 1, BLEND_WINDOW_S))
     x_local = np.einsum("kn,nkd->kd", w, np.array(segs))
-    box, box_quat, ev = _box_path(t, sp, tp, walk)
+    box, box_quat, ev = _box_path(t, sp, tp, walk, expo)
     t_grasp = ev["lift_onset"]
     palm_pos, palm_rot, active, free, weight = _palm_path(t, sp, box, box_quat, grasp, t_grasp,
                                                   free_palms)  # fmt: skip
