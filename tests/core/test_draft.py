@@ -33,7 +33,11 @@ PENETRATION_BOUND_M = 0.002
 # grasp (solve_keys._grasp takes the place's roll), 11.3 with it. Stoop + 1.40 m platform: 61.5
 # before, 33.8 with the gentle grasp (the firm pull's 0.7 deg came with a deep squat and the
 # executed high platform fell; BENCHMARKS "Square palms in the hold")
-PALM_ROLL_BOUND_DEG = 15.0
+# Since the rolled grasp is kept to places whose estimated roll exceeds 70 deg
+# (solve_keys.GRASP_ROLL_MIN_RAD; the nominal's estimate is 48.8) the nominal holds the firm
+# grasp again: 24.6 deg
+PALM_ROLL_BOUND_DEG = 30.0
+PALM_TILT_BOUND_DEG = 15.0
 PALM_ROLL_BOUND_HIGH_DEG = 40.0
 
 
@@ -278,7 +282,7 @@ def test_held_palms_stay_square_to_the_box(nominal, variant):
         k0, k1 = d.events["lift_onset"], d.events["release"]
         roll, tilt = palm_roll_in_box(sim, d.qpos, k0)
         assert np.abs(roll[k0:k1]).max() < bound, np.abs(roll[k0:k1]).max(0)
-        assert np.abs(tilt[k0:k1]).max() < PALM_ROLL_BOUND_DEG
+        assert np.abs(tilt[k0:k1]).max() < PALM_TILT_BOUND_DEG
         assert d.diagnostics["max_palm_roll_in_box_deg"] == pytest.approx(np.abs(roll[k0:k1]).max())
 
 
