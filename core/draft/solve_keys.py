@@ -261,8 +261,9 @@ def _grasp(r: _Runner, stand: np.ndarray, prior: dict) -> tuple[np.ndarray, dict
     # per-frame correction then snapped the elbows onto their limit (a velocity step)
     shift = face.copy()
     shift[:, int(axis)] = 0.0
-    return x, {"rel_pos": rel_pos, "rel_rot": np.einsum("ji,pjk->pik", rot0, sr),
-               "open_shift": -shift, "rolled": True, "hold_roll_share": PALM_ROLL_SHARE}  # fmt: skip
+    rel_rot = np.einsum("ji,pjk->pik", rot0, sr)
+    return x, {"rel_pos": rel_pos, "rel_rot": rel_rot, "open_shift": -shift, "rolled": True,
+               "hold_roll_share": PALM_ROLL_SHARE}  # fmt: skip
 
 
 def _retreat(r: _Runner, palms_open: tuple, rot1: np.ndarray, x: np.ndarray) -> dict:

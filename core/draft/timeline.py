@@ -102,8 +102,9 @@ def _segments(t, sp: StagePlan, keys, place_via, walk_offset,
     return out
 
 
-def _box_path(t, sp: StagePlan, tp: TaskPlan, walk,
-              exponent: float = PLACE_TIME_EXPONENT) -> tuple[np.ndarray, np.ndarray, dict]:  # fmt: skip
+def _box_path(
+    t, sp: StagePlan, tp: TaskPlan, walk, exponent: float = PLACE_TIME_EXPONENT
+) -> tuple[np.ndarray, np.ndarray, dict]:
     g0, g1 = sp.span("grasp_lift")
     c0, c1 = sp.span("carry")
     p0, p1 = sp.span("place")
