@@ -39,6 +39,22 @@ def _code_hash(*dirs: str) -> str:
     return h.hexdigest()[:10]
 
 
+def id_feedforward(sim, draft) -> tuple[np.ndarray, np.ndarray]:
+    """(hinge (H, 29), root (H, 6)) feed-forward of the draft by MJX inverse dynamics (N·m, N)."""
+    import jax
+
+    from core.execute.init_ff import inverse_dynamics_ff
+    from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
+
+    ds = stand_data(sim)
+    lay, sa = make_layout(sim, ds), make_sim_arrays(sim, ds)
+    da = make_draft_arrays(sim, lay, draft)
+    dt = sim.spec.execution.dt_s
+    fn = jax.jit(lambda sa_, da_: inverse_dynamics_ff(lay, sa_, da_, dt))
+    _, hinge, root = fn(sa, da)
+    return np.asarray(hinge, float), np.asarray(root, float)
+
+
 def _cached(path: Path, fn):
     if path.exists():
         return pickle.loads(path.read_bytes())
@@ -131,7 +147,6 @@ def main() -> None:
     from core.draft import make_draft
     from core.draft.balance import com_and_support
     from core.execute.c_reference import Gains, rollout_c
-    from core.execute.layout import make_layout, make_sim_arrays, stand_data
     from core.metrics import default_outcome_config, goal_reached_frame
     from core.model import build
     from core.spec import load_spec
@@ -184,21 +199,8 @@ def main() -> None:
     fkey = f"{dkey}_{hashlib.sha1((ROOT / 'core/execute/init_ff.py').read_bytes()).hexdigest()[:8]}"
     fkey += f"_s{init_ff.GRIP_SAFETY:g}{fset}"
 
-    def ff():
-        import jax
-
-        from core.execute.init_ff import inverse_dynamics_ff
-        from core.execute.layout import make_draft_arrays
-
-        ds = stand_data(sim)
-        lay, sa = make_layout(sim, ds), make_sim_arrays(sim, ds)
-        da = make_draft_arrays(sim, lay, draft)
-        fn = jax.jit(lambda sa_, da_: inverse_dynamics_ff(lay, sa_, da_, spec.execution.dt_s))
-        _, hinge, root = fn(sa, da)
-        return np.asarray(hinge, float), np.asarray(root, float)
-
     t0 = time.perf_counter()
-    hinge, root = _cached(Path(f"/tmp/exechoi_ff_{fkey}.pkl"), ff)
+    hinge, root = _cached(Path(f"/tmp/exechoi_ff_{fkey}.pkl"), lambda: id_feedforward(sim, draft))
     ff_s = time.perf_counter() - t0
     tl, rl = np.asarray(sim.torque_limit), np.asarray(sim.residual_limit)
     gains = Gains.from_sim(sim)

@@ -34,7 +34,6 @@ def load(spec_path: str, sets: list[str], grip_safety: float | None):
     import core.draft.timeline as timeline
     import core.execute.init_ff as init_ff
     from core.draft import make_draft
-    from core.execute.layout import make_layout, make_sim_arrays, stand_data
     from core.model import build
     from core.spec import load_spec, parse_spec
 
@@ -55,20 +54,9 @@ def load(spec_path: str, sets: list[str], grip_safety: float | None):
     fkey = f"{dkey}_{hashlib.sha1((ROOT / 'core/execute/init_ff.py').read_bytes()).hexdigest()[:8]}"
     fkey += f"_s{init_ff.GRIP_SAFETY:g}{fset}"
 
-    def ff():
-        import jax
-
-        from core.execute.init_ff import inverse_dynamics_ff
-        from core.execute.layout import make_draft_arrays
-
-        ds = stand_data(sim)
-        lay, sa = make_layout(sim, ds), make_sim_arrays(sim, ds)
-        da = make_draft_arrays(sim, lay, draft)
-        fn = jax.jit(lambda sa_, da_: inverse_dynamics_ff(lay, sa_, da_, spec.execution.dt_s))
-        _, hinge, root = fn(sa, da)
-        return np.asarray(hinge, float), np.asarray(root, float)
-
-    hinge, root = dx._cached(Path(f"/tmp/exechoi_ff_{fkey}.pkl"), ff)
+    hinge, root = dx._cached(
+        Path(f"/tmp/exechoi_ff_{fkey}.pkl"), lambda: dx.id_feedforward(sim, draft)
+    )
     return spec, sim, draft, hinge, root
 
 
