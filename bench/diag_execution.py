@@ -370,6 +370,24 @@ def flat_wrist_dq(sim, draft, extra_deg: float = 0.0) -> np.ndarray:
     return dq * on[:, None]
 
 
+def palm_box_contacts(m, d, obj_g: int, hands, f6: np.ndarray):
+    """Yield (contact, side, force on the box in the world) for each active contact of a hand
+    body in `hands` (left, right) with the box geom; f6 is filled with mj_contactForce's
+    contact-frame force/torque (normal first) of that contact."""
+    import mujoco
+
+    for i in range(d.ncon):
+        c = d.contact[i]
+        g = (int(c.geom1), int(c.geom2))
+        bodies = [int(m.geom_bodyid[x]) for x in g]
+        if obj_g not in g or not set(bodies) & set(hands):
+            continue
+        side = hands.index(bodies[0] if bodies[0] in hands else bodies[1])
+        mujoco.mj_contactForce(m, d, i, f6)
+        f = np.asarray(c.frame).reshape(3, 3).T @ f6[:3]  # on geom2
+        yield c, side, (f if g[1] == obj_g else -f)
+
+
 class GripProbe:
     """Per frame (after each control step): the box's tilt from the draft (rotation vector, box
     frame, deg) and height off it, per palm the contact count, summed normal force (N), force
@@ -408,18 +426,7 @@ class GripProbe:
         rot = d.xmat[self.obj_b].reshape(3, 3)
         rec = {"n": [0, 0], "fn": [0.0, 0.0], "c": [np.zeros(3), np.zeros(3)], "tau": np.zeros(3),
                "fsum": np.zeros(3), "util": [0.0, 0.0]}  # fmt: skip
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g = (int(c.geom1), int(c.geom2))
-            bodies = [int(m.geom_bodyid[x]) for x in g]
-            if self.obj_g not in g or not set(bodies) & set(self.hands):
-                continue
-            side = self.hands.index(bodies[0] if bodies[0] in self.hands else bodies[1])
-            mj.mj_contactForce(m, d, i, self._f6)
-            frame = np.asarray(c.frame).reshape(3, 3)
-            f = frame.T @ self._f6[:3]  # on geom2
-            if g[1] != self.obj_g:
-                f = -f
+        for c, side, f in palm_box_contacts(m, d, self.obj_g, self.hands, self._f6):
             mu = float(c.friction[0])
             rec["util"][side] = max(
                 rec["util"][side],

@@ -76,25 +76,13 @@ class Probe:
         self.oa = sim.object_qpos_adr
 
     def __call__(self, k, d):
-        import mujoco
 
         m = self.m
         fn, fsum, util, mu_c = [0.0, 0.0], np.zeros(3), 0.0, np.nan
         tors, tors_cap = [0.0, 0.0], [0.0, 0.0]  # torsional moment about the normals, capacity
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g = (int(c.geom1), int(c.geom2))
-            bodies = [int(m.geom_bodyid[x]) for x in g]
-            if self.obj_g not in g or not set(bodies) & set(self.hands):
-                continue
-            side = self.hands.index(bodies[0] if bodies[0] in self.hands else bodies[1])
-            mujoco.mj_contactForce(m, d, i, self.f6)
-            frame = np.asarray(c.frame).reshape(3, 3)
-            f = frame.T @ self.f6[:3]  # on geom2
-            if g[1] != self.obj_g:
-                f = -f
+        for c, side, f in dx.palm_box_contacts(m, d, self.obj_g, self.hands, self.f6):
             mu_c = float(c.friction[0])
-            if m.geom_condim[g[0]] >= 4 or c.dim >= 4:
+            if m.geom_condim[int(c.geom1)] >= 4 or c.dim >= 4:
                 tors[side] += float(self.f6[3])
                 tors_cap[side] += float(c.friction[2]) * float(self.f6[0])
             util = max(util, float(np.linalg.norm(self.f6[1:3]) / max(mu_c * self.f6[0], 1e-9)))
