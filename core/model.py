@@ -213,7 +213,8 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         "timestep_s": timestep_s,
         "integrator": "implicitfast",
         "solver": "newton",
-        "iterations": spec.execution.solver_iterations,
+        "solver_iterations": spec.execution.solver_iterations,  # not R: results also hold
+        # "iterations" (the gradient iterations), and this dict is merged into theirs
         "ls_iterations": spec.execution.ls_iterations,
         "cone": spec.execution.cone,
         "condim": OBJECT_CONDIM,  # every pair but the palm-object ones when grip_torsion_m > 0

@@ -76,7 +76,7 @@ def test_only_explicit_pairs_collide(sim_small):
 def test_settings_recorded(sim_small):
     st = sim_small.settings
     assert st["solver"] == "newton" and st["integrator"] == "implicitfast"
-    assert st["iterations"] == 4 and st["ls_iterations"] == 8
+    assert st["solver_iterations"] == 4 and st["ls_iterations"] == 8
     # dt = 0.033333 s / 8 substeps; contact time constant max(0.02 s, 2 timesteps) = 0.02 s
     assert st["substeps"] == 8
     assert st["timestep_s"] == pytest.approx(0.033333 / 8)
@@ -290,7 +290,7 @@ def test_elliptic_cone_and_palm_torsion_build_record_and_agree_with_c(small_spec
     m = sim.mj_model
     assert m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and m.opt.impratio == 2.0
     st = sim.settings
-    assert (st["cone"], st["impratio"], st["iterations"]) == ("elliptic", 2.0, 20)
+    assert (st["cone"], st["impratio"], st["solver_iterations"]) == ("elliptic", 2.0, 20)
     assert build(parse_spec(small_spec_data)).settings["cone"] == "pyramidal"
     d = _stand_data(sim)
     d.ctrl[[0, 20, 26]] = (15.0, 5.0, 5.0)

@@ -50,6 +50,9 @@ def test_draft_only_result_is_complete_and_json_safe(draft_only, nominal_spec, t
     for key in ("solref", "solimp", "dt_s", "substeps", "solver", "packages", "method"):
         assert key in s
     assert s["packages"]["mujoco-mjx"] == "3.17.0"
+    # the gradient iterations R (none for a replay), not the solver's: both are recorded
+    assert s["iterations"] == 0
+    assert s["solver_iterations"] == nominal_spec.execution.solver_iterations > 0
     assert s["metrics"]["contact_dist_tol_m"] == 0.0  # how slip's realised contact was gated
     assert s["precision"] == {"requested": "float32", "physics": "float32", "nets": "float32"}
     doc = json.loads(json.dumps(res.to_json(), allow_nan=False))
