@@ -8,6 +8,7 @@ import numpy as np
 
 from core.execute.layout import N_HINGE, Layout
 from core.metrics import RolloutFacts
+from core.model import KEYPOINTS
 
 
 def _np(frames: dict[str, Any]) -> dict[str, np.ndarray]:
@@ -67,6 +68,7 @@ def rollout_facts(
         platform_top_z_m=float(spec.scene.platform.height_m),
         events={k: int(v) for k, v in dict(draft.events).items()},
         stage_bound_frames=bounds,
+        keypoint_names=tuple(KEYPOINTS),
     )
 
 

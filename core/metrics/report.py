@@ -15,7 +15,7 @@ from core.metrics.signals import (
     penetration_max_cm,
     quat_angle_deg,
     residual_bw,
-    scheduled_slip_peak_cm_s,
+    scheduled_slip_peak_at,
     tangential_slip_speed_m_s,
     work_kj,
 )
@@ -78,6 +78,13 @@ class RolloutFacts:
     platform_top_z_m: float
     events: dict[str, int] = field(default_factory=dict)
     stage_bound_frames: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    keypoint_names: tuple[str, ...] = ()  # (M,) names for the metrics (core.model KEYPOINTS)
+
+
+def _keypoint_name(f: RolloutFacts, j: int) -> str:
+    if j < 0:
+        return ""
+    return f.keypoint_names[j] if j < len(f.keypoint_names) else str(j)
 
 
 def realised_contact(f: RolloutFacts) -> np.ndarray:
@@ -155,15 +162,21 @@ def compute_metrics(
     goal_err = np.linalg.norm(f.object_pose[:e, 0:3] - f.goal_pos[None], axis=-1)
     goal_ang = quat_angle_deg(f.object_pose[:e, 3:7], np.broadcast_to(f.goal_quat, (e, 4)))
     res_kept = res_frames[1:e] if e > 1 else np.zeros(1)
+    slip_peak, slip_k, slip_j = scheduled_slip_peak_at(
+        slip[: e - 1], f.schedule[:e], in_contact[:e]
+    )
+    if not slip_peak > 0.0:  # no sliding at all: no place to name
+        slip_k, slip_j = -1, -1
     m: dict[str, float | int | bool | str] = {
         "phys/success": bool(success),
         "phys/failure_class": failure,
         "phys/end_frame": int(end),
         "phys/end_time_s": float(end * f.dt_s),
         "phys/penetration_max_cm": penetration_max_cm(f.contact_dist_m[:e]),
-        "phys/slip_peak_cm_s": scheduled_slip_peak_cm_s(
-            slip[: e - 1], f.schedule[:e], in_contact[:e]
-        ),
+        "phys/slip_peak_cm_s": slip_peak,
+        # where: the interval's first frame and the keypoint (-1 and "" where nothing slid)
+        "phys/slip_peak_frame": slip_k,
+        "phys/slip_peak_contact": _keypoint_name(f, slip_j),
         "phys/work_kj": work_kj(f.power_pos_w[: e - 1], f.dt_s),
         "phys/root_residual_peak_bw": float(np.max(res_kept)),
         "phys/root_residual_mean_bw": float(np.mean(res_kept)),

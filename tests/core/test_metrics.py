@@ -160,12 +160,20 @@ def test_foot_sliding_at_known_speed_gives_that_slip():
     kp = _facts().keypoint_pos_m.copy()
     kp[:, 0, 0] = np.arange(61) * 0.10 * DT  # left foot slides +x at 0.10 m/s = 10 cm/s
     kp[:, 1, 2] = np.arange(61) * 0.5 * DT  # right foot moves along its normal: not slip
+    names = ("l_foot", "r_foot", "l_palm", "r_palm")
+    kp[30, 0, 0] += 0.2 * DT  # one faster interval (frames 29 -> 30): 30 cm/s
+    m, _ = compute_metrics(_facts(keypoint_pos_m=kp, keypoint_names=names))
+    assert m["phys/slip_peak_cm_s"] == pytest.approx(30.0, rel=1e-9)
+    assert (m["phys/slip_peak_frame"], m["phys/slip_peak_contact"]) == (29, "l_foot")
+    kp[30, 0, 0] -= 0.2 * DT
     m, _ = compute_metrics(_facts(keypoint_pos_m=kp))
     assert m["phys/slip_peak_cm_s"] == pytest.approx(10.0, rel=1e-9)
+    assert m["phys/slip_peak_contact"] == "0"  # no names given: the keypoint's index
     sched = np.ones((61, 4))
     sched[:, 0] = 0  # unscheduled contact: its slip is not counted
     m, _ = compute_metrics(_facts(keypoint_pos_m=kp, schedule=sched))
     assert m["phys/slip_peak_cm_s"] == pytest.approx(0.0, abs=1e-9)
+    assert (m["phys/slip_peak_frame"], m["phys/slip_peak_contact"]) == (-1, "")
 
 
 def test_slip_gate_is_the_realised_contact_not_the_site_height():

@@ -46,6 +46,9 @@ def test_draft_only_result_is_complete_and_json_safe(draft_only, nominal_spec, t
                 "phys/root_residual_mean_bw"):  # fmt: skip
         assert key in m
     assert m["phys/work_kj"] > 0.0  # inverse-dynamics work of lifting 15 kg is positive
+    # the replay's palms and feet slide a little; the peak is named by its keypoint
+    assert m["phys/slip_peak_cm_s"] > 0.0 and m["phys/slip_peak_frame"] >= 0
+    assert m["phys/slip_peak_contact"] in ("l_foot", "r_foot", "l_palm", "r_palm")
     s = res.settings
     for key in ("solref", "solimp", "dt_s", "substeps", "solver", "packages", "method"):
         assert key in s
