@@ -50,6 +50,7 @@ def execute(
     with Progress(*columns, TimeElapsedColumn(), console=err, transient=False) as bar:
         total = max(spec.execution.iterations, 1)
         task = bar.add_task(f"{method}: draft", total=total, info="")
+        last_stage: list[str] = []
 
         def progress(msg: dict) -> None:
             info = ""
@@ -57,6 +58,12 @@ def execute(
                 info = f"J={msg['loss']:.4g} finite={msg.get('finite_grad_share', 1.0):.3f}"
             done = msg.get("iteration", 0) + (1 if msg.get("stage") == "optimise" else 0)
             bar.update(task, description=f"{method}: {msg['stage']}", completed=done, info=info)
+            # not a terminal (a log file, a batch job): rich draws the bar only when it stops,
+            # so say each stage and each gradient iteration on a line of its own
+            if not err.is_terminal and (msg["stage"] == "optimise" or last_stage != [msg["stage"]]):
+                last_stage[:] = [msg["stage"]]
+                line = f"{method}: {msg['stage']} {done}/{total} {info}".rstrip()
+                err.print(line, markup=False, highlight=False)
 
         try:
             result = runner.run(spec, method, progress=progress)
@@ -68,10 +75,16 @@ def execute(
     m = result.metrics
     typer.echo(
         f"{method}: success={m['phys/success']} failure={m['phys/failure_class']} "
-        f"pen={m['phys/penetration_max_cm']:.2f}cm slip={m['phys/slip_peak_cm_s']:.2f}cm/s "
+        f"pen={m['phys/penetration_max_cm']:.2f}cm slip={m['phys/slip_peak_cm_s']:.2f}cm/s"
+        f"{_slip_where(m)} "
         f"work={m['phys/work_kj']:.3f}kJ residual_peak={m['phys/root_residual_peak_bw']:.3f}BW"
     )
     typer.echo(f"wrote {js} and {npz}")
+
+
+def _slip_where(m: dict) -> str:
+    where = m.get("phys/slip_peak_contact")
+    return f" ({where} at frame {m.get('phys/slip_peak_frame')})" if where else ""
 
 
 def register(app: typer.Typer) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -119,6 +120,9 @@ def test_cli_execute_writes_result_and_rollout(nominal_path, tmp_path, draft_onl
                                  "--out", str(out)])  # fmt: skip
     assert r.exit_code == 0, r.output
     assert (out / "result.json").is_file() and (out / "rollout.npz").is_file()
+    # CliRunner's stderr is not a terminal: each stage gets a line of its own (for logs)
+    assert "draft-only: draft" in r.output and "draft-only: metrics" in r.output
+    assert re.search(r"slip=[0-9.]+cm/s \((l|r)_(foot|palm) at frame [0-9]+\)", r.output), r.output
     bad = CliRunner().invoke(app, ["execute", str(nominal_path), "--method", "nope",
                                    "--out", str(out)])  # fmt: skip
     assert bad.exit_code == 2 and "--method: must be one of" in bad.output
