@@ -76,7 +76,6 @@ class Probe:
         self.oa = sim.object_qpos_adr
 
     def __call__(self, k, d):
-
         m = self.m
         fn, fsum, util, mu_c = [0.0, 0.0], np.zeros(3), 0.0, np.nan
         tors, tors_cap = [0.0, 0.0], [0.0, 0.0]  # torsional moment about the normals, capacity

@@ -50,9 +50,10 @@ def execute(
     with Progress(*columns, TimeElapsedColumn(), console=err, transient=False) as bar:
         total = max(spec.execution.iterations, 1)
         task = bar.add_task(f"{method}: draft", total=total, info="")
-        last_stage: list[str] = []
+        last_stage = ""
 
         def progress(msg: dict) -> None:
+            nonlocal last_stage
             info = ""
             if msg.get("loss") is not None:
                 info = f"J={msg['loss']:.4g} finite={msg.get('finite_grad_share', 1.0):.3f}"
@@ -60,8 +61,8 @@ def execute(
             bar.update(task, description=f"{method}: {msg['stage']}", completed=done, info=info)
             # not a terminal (a log file, a batch job): rich draws the bar only when it stops,
             # so say each stage and each gradient iteration on a line of its own
-            if not err.is_terminal and (msg["stage"] == "optimise" or last_stage != [msg["stage"]]):
-                last_stage[:] = [msg["stage"]]
+            if not err.is_terminal and (msg["stage"] == "optimise" or msg["stage"] != last_stage):
+                last_stage = msg["stage"]
                 line = f"{method}: {msg['stage']} {done}/{total} {info}".rstrip()
                 err.print(line, markup=False, highlight=False)
 

@@ -165,8 +165,6 @@ def compute_metrics(
     slip_peak, slip_k, slip_j = scheduled_slip_peak_at(
         slip[: e - 1], f.schedule[:e], in_contact[:e]
     )
-    if not slip_peak > 0.0:  # no sliding at all: no place to name
-        slip_k, slip_j = -1, -1
     m: dict[str, float | int | bool | str] = {
         "phys/success": bool(success),
         "phys/failure_class": failure,

@@ -80,13 +80,13 @@ def scheduled_slip_peak_at(
     slip_m_s: np.ndarray, scheduled: np.ndarray, in_contact: np.ndarray
 ) -> tuple[float, int, int]:
     """(peak cm/s, interval k (frames k -> k+1), keypoint j) of scheduled_slip_peak_cm_s;
-    (0.0, -1, -1) when no interval counts."""
+    (0.0, -1, -1) when no interval counts or nothing counted slid."""
     sched = np.asarray(scheduled) > 0.5
     real = np.asarray(in_contact) > 0.5
     mask = sched[1:] & sched[:-1] & real[1:] & real[:-1]
-    if not mask.any():
-        return 0.0, -1, -1
     v = np.where(mask, slip_m_s, 0.0)
+    if not mask.any() or not np.max(v) > 0.0:
+        return 0.0, -1, -1
     k, j = np.unravel_index(int(np.argmax(v)), v.shape)
     return float(v[k, j] * 100.0), int(k), int(j)
 
