@@ -57,6 +57,10 @@ def execute(
             info = ""
             if msg.get("loss") is not None:
                 info = f"J={msg['loss']:.4g} finite={msg.get('finite_grad_share', 1.0):.3f}"
+            if msg.get("outcome") is not None:  # the iterate as executed (facts.judgement)
+                info += f" outcome={msg['outcome']}"
+                if "metrics" in msg:
+                    info += f" goal={100 * msg['metrics']['object_goal_error_m']:.1f}cm"
             done = msg.get("iteration", 0) + (1 if msg.get("stage") == "optimise" else 0)
             bar.update(task, description=f"{method}: {msg['stage']}", completed=done, info=info)
             # not a terminal (a log file, a batch job): rich draws the bar only when it stops,

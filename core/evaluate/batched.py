@@ -64,6 +64,8 @@ class JobOut:
     prior: dict[str, Any] | None = None  # the distilled prior's info (path, cached, L_dist)
     selected_iteration: int = 0  # whose rollout `frames` is (engine.SELECTION_RULE)
     outcomes: list[str | None] = field(default_factory=list)  # judged class per iteration
+    # judged headline metrics per iteration (facts.judgement's; None where not judged)
+    iterate_metrics: list[dict[str, Any] | None] = field(default_factory=list)
 
 
 def _fns(lay: Any, horizon: int, substeps: int, dt_s: float, method: str) -> Any:
@@ -338,7 +340,7 @@ def _run_chunk(
             f = dict(f)
             summary, prior = summarise_outputs(f.pop("net")), nets[i].prior_info
         outs.append(JobOut(f, f["tau"][1:], f["power_pos_w"][1:], ls, sh, skipped, summary, prior,
-                           int(best.iteration[i]), best.outcomes[i]))  # fmt: skip
+                           int(best.iteration[i]), best.outcomes[i], best.metrics[i]))  # fmt: skip
     return outs
 
 
@@ -347,23 +349,25 @@ class _BestIterate:
     iterations 0..R whose J and gradient were finite, the best judged outcome tier, then the
     lowest J — kept on the device (a where-select per iteration over the stacked frames); a
     trial with none keeps the last evaluation. `judges` (one per trial, facts.judge_for) turn
-    a trial's frames into its failure class; without them the rule is the lowest J alone."""
+    a trial's frames into its failure class (and headline metrics, kept per iteration in
+    `metrics`); without them the rule is the lowest J alone."""
 
     UNRANKED = 3  # above every engine.outcome_tier: never preferred to a ranked iterate
 
-    def __init__(self, size: int, judges: Sequence[Callable[[dict], str]] | None = None) -> None:
+    def __init__(self, size: int, judges: Sequence[Callable[[dict], Any]] | None = None) -> None:
         self.j = np.full(size, np.inf)  # stays inf until a trial has a selectable iterate
         self.tier = np.full(size, self.UNRANKED)  # until a trial has a selectable iterate
         self.iteration = np.zeros(size, int)
         self.frames: Any = None
         self.judges = list(judges) if judges is not None else None
         self.outcomes: list[list[str | None]] = [[] for _ in range(size)]
+        self.metrics: list[list[dict[str, Any] | None]] = [[] for _ in range(size)]
 
     def _tiers(self, ok: np.ndarray, j: np.ndarray, frames: Any) -> np.ndarray:
         """Each trial's outcome tier at this iterate. Judged only where it could be selected
         (finite, and not a trial already holding a success with a lower J); the others get
         UNRANKED and None in `outcomes`."""
-        from core.execute.engine import outcome_tier
+        from core.execute.engine import outcome_tier, verdict
 
         if self.judges is None:
             return np.zeros(len(j), int)
@@ -373,11 +377,13 @@ class _BestIterate:
         need[n:] = False  # padding rows
         idx = np.flatnonzero(need)
         host = B.unstack(jax.tree.map(lambda a: a[idx], frames), len(idx)) if len(idx) else []
-        judged = {int(i): self.judges[i](fr) for i, fr in zip(idx, host, strict=True)}
+        judged = {int(i): verdict(self.judges[i](fr)) for i, fr in zip(idx, host, strict=True)}
         for i in range(n):
-            self.outcomes[i].append(judged.get(i))
-            if i in judged:
-                tier[i] = outcome_tier(judged[i])
+            cls, metrics = judged.get(i, (None, None))
+            self.outcomes[i].append(cls)
+            self.metrics[i].append(metrics)
+            if cls is not None:
+                tier[i] = outcome_tier(cls)
         return tier
 
     def offer(self, r: int, j: np.ndarray, share: np.ndarray, frames: Any, last: bool) -> None:

@@ -66,6 +66,7 @@ def _execute(jobs, methods, ex, batch, progress, stop, keep_arrays) -> tuple[dic
                 "skipped_updates": out.skipped_updates,
                 "selected_iteration": out.selected_iteration,
                 "iteration_outcomes": out.outcomes,
+                "iteration_metrics": out.iterate_metrics,
             }
             if out.nets is not None:  # the nets ran in the loop (grad methods)
                 rec["nets"] = out.nets

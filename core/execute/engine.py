@@ -193,7 +193,7 @@ def optimise(
     labels: Any = None,
     progress: Callable[[dict], None] | None = None,
     should_stop: Callable[[], bool] | None = None,
-    judge: Callable[[dict[str, Any]], str] | None = None,
+    judge: Callable[[dict[str, Any]], Any] | None = None,
 ) -> OptimResult:
     """Alg. 2: R iterations of BPTT through the whole horizon with clip → AdamW.
 
@@ -207,12 +207,14 @@ def optimise(
 
     Returned: the best iterate over 0..R among those whose loss and gradient were finite (its
     parameters and rollout; `selected_iteration`), not blindly the last. "Best" is
-    SELECTION_RULE: with `judge` (frames → failure class, 'none' for a success:
-    core.execute.facts.judge_for) an iterate's executed outcome ranks first and J breaks ties
-    within a tier; without it, the lowest J. Each iteration's judged class is recorded
-    (history "outcome"). Why not J alone: J is a surrogate — session 4 measured J swinging
-    7 K–33 K over R = 40 (so the last iterate was often far from the best seen), and a lower J
-    can be a rollout whose box is dropped while a higher one places it.
+    SELECTION_RULE: with `judge` (frames → failure class, 'none' for a success, or
+    core.execute.facts.judge_for's {"outcome", "metrics"}) an iterate's executed outcome ranks
+    first and J breaks ties within a tier; without it, the lowest J. Each iteration's judged
+    class is recorded (history "outcome"), and its headline metrics where the judge gives them
+    (history "metrics": goal error, penetration, slip, work...). Why not J alone: J is a
+    surrogate — session 4 measured J swinging 7 K–33 K over R = 40 (so the last iterate was
+    often far from the best seen), and a lower J can be a rollout whose box is dropped while a
+    higher one places it.
     """
     from core.execute.netloop import NET_TERMS
 
@@ -246,7 +248,10 @@ def optimise(
         }
         ok, cls = bool(selectable(j_f, share)), None
         if judge is not None and ok:
-            cls = rec["outcome"] = judge(fr)
+            cls, metrics = verdict(judge(fr))
+            rec["outcome"] = cls
+            if metrics is not None:
+                rec["metrics"] = metrics
         key = (outcome_tier(cls), j_f)
         if ok and (best is None or key < best):
             best, out.selected_iteration, out.frames, out.params = key, r, fr, params
@@ -269,6 +274,13 @@ def optimise(
         if progress is not None:
             progress({"stage": "optimise", "iterations": iterations, **rec})
     return out
+
+
+def verdict(judged: Any) -> tuple[str, dict[str, Any] | None]:
+    """(class, metrics or None) of a judge's answer: a class alone, or facts.judgement's dict."""
+    if isinstance(judged, str):
+        return judged, None
+    return str(judged["outcome"]), judged.get("metrics")
 
 
 def _commit(tree: Any) -> Any:
@@ -305,5 +317,6 @@ __all__ = [
     "optimise",
     "outcome_tier",
     "replay_torques",
+    "verdict",
     "zero_params",
 ]

@@ -92,13 +92,33 @@ def score_frames(
     return compute_metrics(rollout_facts(sim, lay, draft, f, tau=tau, power_pos_w=power))
 
 
-def judge_for(sim: Any, lay: Layout, draft: Any) -> Any:
-    """frames → the failure class ('none' for a success) the metrics give that rollout
-    (score_frames). engine.optimise and the batched path rank iterates by it
-    (engine.SELECTION_RULE)."""
+# the metrics each judged iterate records beside its class (history "metrics")
+ITERATE_METRICS = (
+    "phys/end_frame",
+    "phys/object_goal_error_m",
+    "phys/object_goal_error_deg",
+    "phys/penetration_max_cm",
+    "phys/slip_peak_cm_s",
+    "phys/work_kj",
+    "phys/root_residual_peak_bw",
+)
 
-    def judge(frames: dict[str, Any]) -> str:
-        return str(score_frames(sim, lay, draft, frames)[0]["phys/failure_class"])
+
+def judgement(metrics: dict[str, Any]) -> dict[str, Any]:
+    """{"outcome": failure class ('none' for a success), "metrics": ITERATE_METRICS (short
+    names, JSON floats)} of one rollout's compute_metrics."""
+    short = {k.removeprefix("phys/"): float(metrics[k]) for k in ITERATE_METRICS}
+    short["end_frame"] = int(short["end_frame"])
+    return {"outcome": str(metrics["phys/failure_class"]), "metrics": short}
+
+
+def judge_for(sim: Any, lay: Layout, draft: Any) -> Any:
+    """frames → judgement(...) of that rollout (its class and headline metrics, score_frames).
+    engine.optimise and the batched path rank iterates by the class (engine.SELECTION_RULE)
+    and record both per iteration."""
+
+    def judge(frames: dict[str, Any]) -> dict[str, Any]:
+        return judgement(score_frames(sim, lay, draft, frames)[0])
 
     return judge
 

@@ -85,6 +85,7 @@ def _run_nets(method, fns, sim, lay, draft, sa, da, d0, spec, progress, should_s
         "selected_iteration": res.selected_iteration,
         "selection": SELECTION_RULE,
         "iteration_outcomes": [h.get("outcome") for h in res.history],
+        "iteration_metrics": [h.get("metrics") for h in res.history],
         "loss_weights": {
             "fixed": default_weights().__dict__,
             "schedule": "BSNN w_k = w_tot π_k on t..s" if nets.switches.bsnn else "constant",

@@ -212,6 +212,8 @@ def test_batched_ranks_a_judged_success_before_a_lower_j():
         def judge(fr):
             r = int(np.asarray(fr["y"]))
             judged.append((r, t))
+            if t == 2:  # facts.judgement's form: the class with the iterate's metrics
+                return {"outcome": table[r][t], "metrics": {"goal": 10.0 * r}}
             return table[r][t]
 
         return judge
@@ -228,6 +230,8 @@ def test_batched_ranks_a_judged_success_before_a_lower_j():
     assert best.outcomes[0] == ["humanoid_fall", "none", "object_drop"]  # J 0.5 < 2: judged
     assert best.outcomes[1] == ["humanoid_fall", "timeout", "none"]
     assert best.outcomes[2] == ["none", "none", None]  # J 2 > 1 held at a success: not judged
+    assert best.metrics[2] == [{"goal": 0.0}, {"goal": 10.0}, None]
+    assert best.metrics[0] == [None, None, None]  # a class alone carries no metrics
 
 
 # ---- the nets in the batched path == the single-execution runner ------------------------

@@ -144,6 +144,11 @@ def test_a_judged_success_outranks_a_lower_j(win):
     # the metrics of the returned rollout give the class recorded for its iteration
     m = _metrics(win, res.frames)
     assert m["phys/failure_class"] == classes[res.selected_iteration]
+    # ... and the headline metrics recorded for that iterate are its own
+    rec = res.history[res.selected_iteration]["metrics"]
+    for k in ("object_goal_error_m", "penetration_max_cm", "slip_peak_cm_s", "work_kj"):
+        assert rec[k] == pytest.approx(m[f"phys/{k}"], rel=1e-6, abs=1e-9), k
+    assert rec["end_frame"] == m["phys/end_frame"]
     keys = [(outcome_tier(c), h["loss"]) for c, h in zip(classes, res.history, strict=True)]
     assert res.selected_iteration == keys.index(min(keys))
 
