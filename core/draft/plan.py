@@ -16,6 +16,14 @@ PLACE_CLEAR_M = 0.05  # ... and passes this far above the platform before loweri
 PALM_OPEN_M = 0.04  # pre-grasp / release palm offset outward from the box faces
 REACH_MARGIN_M = 0.10  # hands must reach this far above the placement height
 CARRY_GAP_M = 0.06  # carried box: gap between its near face and the chest
+# carried box centre height as a share of stature. 0.56 put it at the chest: from the lift's
+# straight arms to the carry's bent ones the wrists rolled the palms 27 deg in the box (l_wrist_dev
+# -2 -> -26 deg at up to -146 deg/s in the rise, the elbow snapping off full extension at the
+# end), and the executed box swung in the grip (slip peaks 74-102 cm/s at the end of the rise on
+# the light trials). 0.53: the six lighter eval trials hold on C with slip peaks 20-42 cm/s
+# (main 24-102) and 4.6-7.8 deg of tilt in the lift (4.3-15.3); 0.50 broke five draft checks
+# (BENCHMARKS "The light box's swing in the grip is the draft's wrist roll", session 13)
+CARRY_HEIGHT_SHARE = 0.53
 FOOT_LIFT_M = 0.001  # planted soles 1 mm into the floor (the stand pose has them 2 mm in)
 
 
@@ -122,7 +130,7 @@ def task_plan(sim, f: BodyFacts, box0, box_quat, goal) -> TaskPlan:
         turn = np.pi  # a half-turn goes CCW (as footsteps.plan_steps does)
     place[2] = pick[2] + turn
     ahead = f.torso_radius_m + CARRY_GAP_M + half[0]  # box near face CARRY_GAP_M off the chest
-    carry_z = max(0.56 * sim.stature_m, box0[2] + LIFT_CLEAR_M + 0.1)
+    carry_z = max(CARRY_HEIGHT_SHARE * sim.stature_m, box0[2] + LIFT_CLEAR_M + 0.1)
     carry_local = np.array([ahead, 0.0, carry_z])
     above = goal[2] + PLACE_CLEAR_M
     raise_m = max(0.0, above - carry_z)

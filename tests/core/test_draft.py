@@ -244,6 +244,24 @@ def test_object_ends_on_goal_and_stays_put_before_grasp(nominal):
     assert np.ptp(after, axis=0).max() < 1e-9
 
 
+def test_the_wrists_do_not_sweep_the_palms_through_the_rise(nominal):
+    """From lift onset to the carry pose the wrists' deviation (about the palm normal, which
+    turns the held box with the palms) moves under 90 deg/s. With the box carried at 0.56 x
+    stature the blend from the straight-armed lift to the bent-armed carry swept it to -28.7 deg
+    at 107 deg/s, and the executed box swung in the grip (plan.CARRY_HEIGHT_SHARE; 0.53: 69)."""
+    from core.body.joints import HINGES
+
+    sim, d = nominal
+    names = [h.name for h in HINGES]
+    dt = float(sim.spec.execution.dt_s)
+    k0 = d.events["lift_onset"]
+    k1 = round(d.stage_bounds_s[list(d.stage_names).index("carry")] / dt)
+    for side in ("l", "r"):
+        a = sim.hinge_qpos_adr[names.index(f"{side}_wrist_dev")]
+        rate = np.degrees(np.abs(np.diff(d.qpos[k0 : k1 + 1, a]))) / dt
+        assert rate.max() < 90.0, (side, rate.max())
+
+
 def test_contact_schedule_consistent_with_motion(nominal):
     _, d = nominal
     assert d.contacts[:, :2].min() == 0.0  # the carry has swing phases
