@@ -8,9 +8,12 @@ set -u
 BIN=${BIN:-.venv/bin}
 status=0
 ran=0
+start_all=$SECONDS
 run() {
-  "$BIN/python" -m pytest "$@" ${PYTEST_ARGS:-}
+  t0=$SECONDS
+  "$BIN/python" -m pytest --durations=8 "$@" ${PYTEST_ARGS:-}
   rc=$?
+  echo "group time: $* $((SECONDS - t0)) s (suite so far $((SECONDS - start_all)) s)"
   case $rc in
     0) ran=1 ;;
     5) ;;  # nothing collected in this group (e.g. -k): not a failure by itself

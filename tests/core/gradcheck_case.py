@@ -68,7 +68,10 @@ def main(horizon: int, eps: float) -> dict:
         i = names.index(name)
         jp = j_and_grad(units.at[k, i].add(eps))[0]
         jm = j_and_grad(units.at[k, i].add(-eps))[0]
-        rows.append({"k": k, "joint": name, "ad": float(g[k, i]), "fd": (jp - jm) / (2 * eps)})
+        rows.append({
+            "k": k, "joint": name, "ad": float(g[k, i]), "fd": (jp - jm) / (2 * eps),
+            "fd_fwd": (jp - j) / eps, "fd_bwd": (j - jm) / eps,
+        })  # fmt: skip
     dist = np.asarray(fr["contact_dist"])
     return {
         "dtype": str(units.dtype),

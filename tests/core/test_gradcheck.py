@@ -17,6 +17,12 @@ Measured 2026-12-17, AD vs central FD of J in float64 (H = 6, S = 2):
   loss's only stop-gradients are on boolean masks, so this small AD bias sits in the physics
   (MJX collision/solver derivatives with deeply penetrating palm contacts) — open, see #5.
 Hence float64, ε = 1e-6, tolerance 1 % per entry or 1e-3 of the largest checked entry.
+- 2026-12-22, the draft of 6e829ce (carry at 0.53 × stature): J = 0.0471743 jumps by 1.08e-4
+  within 1e-6 of τ̄ at k = 1 (+ε on l_hip_flex, −ε on r_shoulder_flex): central FD −53.8 / +53.8,
+  but the far-side one-sided FD equals AD to 6e-6 relative (l_hip_flex −0.00082196 backward vs
+  −0.00082195 AD; r_shoulder_flex −0.00041456 forward vs −0.00041457), and the three other
+  entries agree centrally to 2e-7. Hence entries whose one-sided FDs disagree are checked
+  against the far side's, and at least three smooth entries that move J must agree centrally.
 """
 
 from __future__ import annotations
@@ -47,8 +53,22 @@ def test_gradient_matches_central_differences_in_float64():
     assert out["support_dist_min_m"] < 0.002, out  # the box rests on the pick-up surface
     assert max(out["touching_per_frame"]) > 0, out  # really through contacts
     ad = np.array([row["ad"] for row in out["rows"]])
-    fd = np.array([row["fd"] for row in out["rows"]])
     scale = np.abs(ad).max()
     assert scale > 1e-3, out  # the checked entries move J
     assert (np.abs(ad) > 1e-3).sum() >= 3, out
-    np.testing.assert_allclose(ad, fd, rtol=1e-2, atol=1e-3 * scale, err_msg=json.dumps(out))
+
+    def close(a, b):
+        return abs(a - b) <= 1e-2 * abs(b) + 1e-3 * scale
+
+    smooth = [close(r["fd_fwd"], r["fd_bwd"]) for r in out["rows"]]
+    # J is piecewise smooth (contact activation, masks): where a switch lies within ε of this τ̄
+    # on one side, the one-sided differences disagree and AD is the derivative of the piece it
+    # sits on — it must equal the one-sided difference on the far side of the switch.
+    for row, sm in zip(out["rows"], smooth, strict=True):
+        if sm:
+            assert close(row["ad"], row["fd"]), (row, json.dumps(out))
+        else:
+            assert close(row["ad"], row["fd_fwd"]) or close(row["ad"], row["fd_bwd"]), row
+    # most checked entries are away from a switch, and three of them move J
+    assert sum(smooth) >= 3, out
+    assert sum(sm and abs(r["ad"]) > 1e-3 for r, sm in zip(out["rows"], smooth, strict=True)) >= 3
