@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import uuid
 from pathlib import Path
 
 import equinox as eqx
@@ -220,18 +222,31 @@ def save_prior(
     directory: str | Path, prior: LagBioPN, spec_hash: str, *, meta: dict | None = None
 ) -> Path:
     """Write the weights (eqx.tree_serialise_leaves) and a JSON header beside them; return the
-    .eqx path. The header holds the format version, full spec hash and hyperparameters."""
+    .eqx path. The header holds the format version, full spec hash and hyperparameters.
+
+    Atomic for concurrent workers sharing one cache directory: both files are written under
+    unique temporary names and renamed into place, the header first, so a reader that finds
+    the .eqx file finds it whole and its header beside it (two workers distilling the same
+    prior both write complete files; the last rename wins)."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / prior_filename(spec_hash)
-    eqx.tree_serialise_leaves(path, prior)
     header = {
         "format_version": PRIOR_FORMAT_VERSION,
         "spec_hash": spec_hash,
         "hyper": prior_hyper(prior),
         "meta": meta or {},
     }
-    path.with_suffix(".json").write_text(json.dumps(header, indent=1, sort_keys=True))
+    tag = f".{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
+    tmp_w, tmp_h = path.with_name(path.name + tag), path.with_suffix(".json" + tag)
+    try:
+        eqx.tree_serialise_leaves(tmp_w, prior)
+        tmp_h.write_text(json.dumps(header, indent=1, sort_keys=True))
+        os.replace(tmp_h, path.with_suffix(".json"))
+        os.replace(tmp_w, path)
+    finally:
+        tmp_w.unlink(missing_ok=True)
+        tmp_h.unlink(missing_ok=True)
     return path
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+import threading
 
 import equinox as eqx
 import jax
@@ -519,6 +520,30 @@ def test_serialise_round_trip(tmp_path):
     assert _same(prior, ctrl.prior)
     with pytest.raises(ValueError, match="spec_hash"):
         load_prior(ppath, expected_spec_hash="ff" * 32)
+    # the files are renamed into place whole: no temporaries are left, and a reader that
+    # polls while writers rewrite the same prior (workers sharing one cache) reads it whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        ["ctrl.eqx", "ctrl.json", ppath.name, ppath.with_suffix(".json").name]
+    )
+    errors: list[BaseException] = []
+    stop = threading.Event()
+
+    def read_loop():
+        while not stop.is_set():
+            try:
+                assert _same(load_prior(ppath, expected_spec_hash=spec_hash), ctrl.prior)
+            except BaseException as exc:  # collected and asserted below
+                errors.append(exc)
+                return
+
+    reader = threading.Thread(target=read_loop)
+    reader.start()
+    for _ in range(30):
+        save_prior(tmp_path, ctrl.prior, spec_hash, meta={"teacher": "toy"})
+    stop.set()
+    reader.join()
+    assert not errors, errors[:1]
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
     header = json.loads(ppath.with_suffix(".json").read_text())
     ppath.with_suffix(".json").write_text(json.dumps({**header, "format_version": 99}))
     with pytest.raises(ValueError, match="format_version"):
