@@ -46,10 +46,8 @@ done
 
 if [ "$LANES" -ge 2 ]; then
   lane A "${A[@]}" &
-  pa=$!
   lane B "${B[@]}" &
-  pb=$!
-  wait "$pa" "$pb"
+  wait
 else
   lane - "${B[@]}" "${A[@]}"
 fi
@@ -64,5 +62,9 @@ while read -r rc group; do
   esac
 done <"$RES/codes"
 echo "suite time: $((SECONDS - start_all)) s in $LANES lane(s)"
+groups=$((${#A[@]} + ${#B[@]}))
+if [ "$(wc -l <"$RES/codes")" -ne "$groups" ]; then  # a lane died before a group reported
+  echo "only $(wc -l <"$RES/codes") of $groups groups reported an exit code: failing"; exit 1
+fi
 if [ "$ran" -eq 0 ]; then echo "pytest collected no tests: failing"; exit 1; fi
 exit $status

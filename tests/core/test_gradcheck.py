@@ -69,6 +69,5 @@ def test_gradient_matches_central_differences_in_float64():
             assert close(row["ad"], row["fd"]), (row, json.dumps(out))
         else:
             assert close(row["ad"], row["fd_fwd"]) or close(row["ad"], row["fd_bwd"]), row
-    # most checked entries are away from a switch, and three of them move J
-    assert sum(smooth) >= 3, out
+    # at least three checked entries are away from a switch and move J
     assert sum(sm and abs(r["ad"]) > 1e-3 for r, sm in zip(out["rows"], smooth, strict=True)) >= 3
