@@ -48,10 +48,10 @@ def main() -> None:
     from core.execute.losses import default_weights
     from core.execute.netloop import setup_nets
     from core.model import build
-    from core.runner import _configure_jax, compiled_for
+    from core.runner import compiled_for, configure_jax
     from core.spec import load_spec
 
-    _configure_jax()
+    configure_jax()
     sim = build(load_spec(ROOT / "examples" / "lift_carry_place.yaml"))
     draft = make_draft(sim)
     k0 = int(np.flatnonzero(draft.contacts[:, 2:].min(axis=1) > 0.5)[0]) + 2

@@ -55,10 +55,10 @@ def main() -> int:
     from core.evaluate import batched
     from core.evaluate.args import parse_axis, parse_window
     from core.evaluate.sweep import DEFAULT_FRICTION, run_sweep
-    from core.runner import _configure_jax
+    from core.runner import configure_jax
     from core.spec import load_spec
 
-    _configure_jax()
+    configure_jax()
     compile_s: dict[str, float] = {}
     calls: list[tuple[str, float]] = []
     orig_exe, orig_call = batched._executable, B.call_with_timeout

@@ -40,10 +40,10 @@ def _setup(work: Path):
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
     os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(work / "jax_cache"))
     os.environ["EXECHOI_CACHE_DIR"] = str(work / "priors")
-    from core.runner import _configure_jax
+    from core.runner import configure_jax
     from core.spec import load_spec
 
-    _configure_jax()
+    configure_jax()
     return load_spec(ROOT / "examples" / "lift_carry_place.yaml").with_execution(iterations=1)
 
 

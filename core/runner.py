@@ -86,13 +86,44 @@ class Result:
         return js, npz
 
 
-def _configure_jax() -> None:
+# Physics needs full float32 matmuls. On recent NVIDIA GPUs JAX computes float32 dots in TF32
+# by default (10-bit mantissa), and MJX's mass matrix, Jacobians and constraint solver are dots.
+# A CPU computes float32 fully either way, so CPU graphs (and their compile caches) stay as they
+# are. EXECHOI_MATMUL_PRECISION overrides it ("default" keeps JAX's own choice).
+MATMUL_PRECISION = "highest"
+
+
+def matmul_precision_for(backend: str, override: str | None = None) -> str | None:
+    """The jax_default_matmul_precision to set for `backend` (None: leave JAX's default)."""
+    if override:
+        return None if override == "default" else override
+    return None if backend == "cpu" else MATMUL_PRECISION
+
+
+def configure_jax() -> None:
+    import jax
+
     cache = os.environ.get("JAX_COMPILATION_CACHE_DIR")
     if cache:
-        import jax
-
         jax.config.update("jax_compilation_cache_dir", cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    want = matmul_precision_for(
+        jax.default_backend(), os.environ.get("EXECHOI_MATMUL_PRECISION") or None
+    )
+    if want is not None and jax.config.jax_default_matmul_precision != want:
+        jax.config.update("jax_default_matmul_precision", want)
+
+
+def runtime_settings() -> dict[str, Any]:
+    """The JAX backend, device kind and matmul precision the physics ran with."""
+    import jax
+
+    return {
+        "backend": jax.default_backend(),
+        "device": str(jax.devices()[0].device_kind),
+        "device_count": jax.device_count(),
+        "matmul_precision": jax.config.jax_default_matmul_precision or "default",
+    }
 
 
 def package_versions() -> dict[str, str]:
@@ -137,13 +168,14 @@ def run(
     """
     if method not in METHODS:
         raise ValueError(f"method: must be one of {', '.join(METHODS)} (got {method!r})")
-    _configure_jax()
+    configure_jax()
     from core.execute.pipeline import execute
 
     t0 = time.perf_counter()
     out = execute(spec, method, compiled_for, progress=progress, should_stop=should_stop)
     out.settings["wall_s"] = round(time.perf_counter() - t0, 3)
     out.settings["packages"] = package_versions()
+    out.settings["runtime"] = runtime_settings()
     return out
 
 
@@ -158,7 +190,7 @@ def evaluate(
 ) -> Result:
     """Service kind `eval`: every method (a comma list allowed) on `trials` sampled trials;
     forwards to core.evaluate.runner_api.evaluate (to_json() has "table")."""
-    _configure_jax()
+    configure_jax()
     from core.evaluate.runner_api import evaluate as _evaluate
 
     methods = method.split(",") if isinstance(method, str) else list(method)
@@ -182,7 +214,7 @@ def sweep(
     cell; forwards to core.evaluate.runner_api.sweep (to_json() has "envelope")."""
     if method not in METHODS:
         raise ValueError(f"method: must be one of {', '.join(METHODS)} (got {method!r})")
-    _configure_jax()
+    configure_jax()
     from core.evaluate.runner_api import sweep as _sweep
 
     return _sweep(

@@ -223,7 +223,7 @@ def run_eval(
 
 def _settings(spec, seed_list, window, info, t_prep, t_all) -> dict[str, Any]:
     from core.metrics import metric_settings
-    from core.runner import package_versions
+    from core.runner import package_versions, runtime_settings
 
     return {
         "spec_hash": spec.content_hash(),
@@ -235,6 +235,7 @@ def _settings(spec, seed_list, window, info, t_prep, t_all) -> dict[str, Any]:
         "metrics": metric_settings(),
         "timings_s": {"prepare": round(t_prep, 2), "total": round(t_all, 2)},
         "packages": package_versions(),
+        "runtime": runtime_settings(),
     }
 
 

@@ -209,6 +209,9 @@ class _BatchActor:
     for the actor's life (one job)."""
 
     def run(self, fn: BatchFn, spec: dict, trials: list, settings: dict, *extra: Any) -> Any:
+        from core.runner import configure_jax  # the worker's compile cache and matmul precision
+
+        configure_jax()
         t0 = time.perf_counter()
         out = fn(spec, trials, settings, *extra)
         if isinstance(out, dict):

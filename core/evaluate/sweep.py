@@ -238,7 +238,7 @@ def run_sweep(
 
 def _settings(spec, method, replays, seed, window, draft, info, t_prep, t_all) -> dict:
     from core.evaluate.prep import HINGE_NOISE_RAD, OBJECT_NOISE_M
-    from core.runner import package_versions
+    from core.runner import package_versions, runtime_settings
 
     return {
         "method": method,
@@ -257,6 +257,7 @@ def _settings(spec, method, replays, seed, window, draft, info, t_prep, t_all) -
         "draft_fixed": True,
         "batch": info,
         "packages": package_versions(),
+        "runtime": runtime_settings(),
         "timings_s": {"prepare": round(t_prep, 2), "total": round(t_all, 2)},
     }
 

@@ -59,12 +59,34 @@ def test_draft_only_result_is_complete_and_json_safe(draft_only, nominal_spec, t
     assert s["solver_iterations"] == nominal_spec.execution.solver_iterations > 0
     assert s["metrics"]["contact_dist_tol_m"] == 0.0  # how slip's realised contact was gated
     assert s["precision"] == {"requested": "float32", "physics": "float32", "nets": "float32"}
+    # the backend and matmul precision: on a CPU JAX's default (full float32) is kept
+    assert s["runtime"]["backend"] == "cpu" and s["runtime"]["matmul_precision"] == "default"
     doc = json.loads(json.dumps(res.to_json(), allow_nan=False))
     assert doc["metrics"]["phys/failure_class"] == m["phys/failure_class"]
     js, npz = res.save(tmp_path / "out")
     assert json.loads(js.read_text())["settings"]["method"] == "draft-only"
     with np.load(npz) as z:
         np.testing.assert_array_equal(z["qpos"], res.arrays["qpos"])
+
+
+def test_matmul_precision_is_full_float32_off_cpu(monkeypatch):
+    """On a GPU JAX's default float32 dot is TF32; the runner asks for full float32 there."""
+    import jax
+
+    from core import runner
+
+    assert runner.matmul_precision_for("cpu") is None
+    assert runner.matmul_precision_for("gpu") == runner.MATMUL_PRECISION == "highest"
+    assert runner.matmul_precision_for("gpu", "default") is None
+    assert runner.matmul_precision_for("cpu", "tensorfloat32") == "tensorfloat32"
+    before = jax.config.jax_default_matmul_precision
+    monkeypatch.setenv("EXECHOI_MATMUL_PRECISION", "float32")
+    try:
+        runner.configure_jax()
+        assert jax.config.jax_default_matmul_precision == "float32"
+        assert runner.runtime_settings()["matmul_precision"] == "float32"
+    finally:
+        jax.config.update("jax_default_matmul_precision", before)
 
 
 def test_nan_metric_is_reported_as_diverged():
