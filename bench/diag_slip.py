@@ -8,8 +8,10 @@ frames), and the tangential speed of the body's material points at its realised 
 
     python bench/diag_slip.py --spec /tmp/trials/s0_i0.yaml [--around K] [--window 12]
 
-Prints the product's slip peak (frame, keypoint), then per frame around it: site-difference
-speed (the metric), the contact points' max tangential sliding speed, the foot's angular speed.
+Prints the product's slip peak (frame, keypoint), then per frame around it: the site's speed
+in the WORLD (for a palm that includes the carried box's motion, so it is not the metric, which
+is relative to the box), the contact points' fastest tangential sliding speed relative to the
+partner, and the body's angular speed (rad/s).
 """
 
 from __future__ import annotations

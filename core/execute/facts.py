@@ -69,6 +69,8 @@ def rollout_facts(
         events={k: int(v) for k, v in dict(draft.events).items()},
         stage_bound_frames=bounds,
         keypoint_names=tuple(KEYPOINTS),
+        keypoint_contact_pos_m=f.get("keypoint_contact_pos"),
+        keypoint_rot=f["keypoint_mat"].reshape(*f["keypoint_mat"].shape[:2], 3, 3),
     )
 
 

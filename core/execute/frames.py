@@ -59,12 +59,28 @@ def gaps_to_partners(on_object, pts, obj_pos, obj_mat, half) -> jax.Array:
     return jnp.where(np.asarray(on_object), box_sdf(local, half), pts[..., 2])
 
 
+def keypoint_contact_point(lay: Layout, d: Any) -> jax.Array:
+    """(M, 3) world position of each keypoint's deepest contact among its pair slots (MuJoCo's
+    contact point, midway between the geoms), realised or not (the metrics gate on
+    keypoint_contact_dist); the keypoint's site where it has no slot."""
+    con = d._impl.contact
+    out = []
+    for j, slots in enumerate(lay.keypoint_slots):
+        valid = np.asarray([s for s in slots if s >= 0], int)
+        if not len(valid):
+            out.append(d.site_xpos[lay.keypoint_site_ids[j]])
+            continue
+        out.append(con.pos[valid][jnp.argmin(con.dist[valid])])
+    return jnp.stack(out)
+
+
 def frame_facts(lay: Layout, m: Any, d: Any) -> dict[str, jax.Array]:
     """Per-frame quantities the losses and metrics read (pure, jittable).
 
     Returns keys: keypoint_pos (M,3), keypoint_mat (M,3,3), body_pos (nb,3), object_pos (3,),
     object_mat (3,3), pelvis_z (), contact_dist (ncon,), keypoint_gap (M,),
-    contact_force (ncon,6), nonfoot_floor (), object_floor () (bool as float).
+    keypoint_contact_dist (M,), keypoint_contact_pos (M,3), contact_force (ncon,6),
+    nonfoot_floor (), object_floor () (bool as float).
     """
     dist = contact_dist(d)
     kp = np.asarray(lay.keypoint_site_ids)
@@ -85,6 +101,7 @@ def frame_facts(lay: Layout, m: Any, d: Any) -> dict[str, jax.Array]:
         "contact_dist": dist,
         "keypoint_gap": keypoint_gaps(lay, m, d),
         "keypoint_contact_dist": jnp.stack(gaps),
+        "keypoint_contact_pos": keypoint_contact_point(lay, d),
         "contact_force": contact_forces(m, d),
         "nonfoot_floor": nonfoot.astype(dist.dtype),
         "object_floor": obj_floor.astype(dist.dtype),

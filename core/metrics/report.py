@@ -11,6 +11,7 @@ from core.metrics.outcome import OutcomeConfig, OutcomeInputs, classify, default
 from core.metrics.signals import (
     accel_norm_m_s2,
     box_lowest_point_z_m,
+    contact_point_slip_m_s,
     event_window,
     penetration_max_cm,
     quat_angle_deg,
@@ -39,8 +40,10 @@ def metric_settings() -> dict[str, str | float]:
         "contact_gate": "realised: min MuJoCo contact dist of the keypoint's pairs <= "
         "contact_dist_tol_m (keypoint_contact_dist)",
         "contact_dist_tol_m": CONTACT_DIST_TOL_M,
-        "slip": "peak tangential speed (feet vs world, palms vs the object) over intervals "
-        "scheduled and in contact at both ends",
+        "slip": "peak tangential speed of the keypoint body's material point under its deepest "
+        "contact over its partner's (feet vs world, palms vs the object), carried rigidly over "
+        "each interval scheduled and in contact at both ends (slip_site_peak_cm_s: the keypoint "
+        "site's motion instead, which also counts rolling)",
     }
 
 
@@ -79,6 +82,10 @@ class RolloutFacts:
     events: dict[str, int] = field(default_factory=dict)
     stage_bound_frames: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     keypoint_names: tuple[str, ...] = ()  # (M,) names for the metrics (core.model KEYPOINTS)
+    # (T+1, M, 3) the keypoint's contact point and (T+1, M, 3, 3) its site's frame
+    # (core.execute.frames); None: slip falls back to the keypoint site's motion
+    keypoint_contact_pos_m: np.ndarray | None = None
+    keypoint_rot: np.ndarray | None = None
 
 
 def _keypoint_name(f: RolloutFacts, j: int) -> str:
@@ -94,6 +101,17 @@ def realised_contact(f: RolloutFacts) -> np.ndarray:
 
 def _finite_or(x: float, fallback: float) -> float:
     return float(x) if math.isfinite(float(x)) else fallback
+
+
+def slip_intervals(f: RolloutFacts, site_slip: np.ndarray) -> np.ndarray:
+    """(T, M) slip per interval k -> k+1: the sliding of the keypoint's contact point
+    (signals.contact_point_slip_m_s) where it was recorded, else the site's motion."""
+    if f.keypoint_contact_pos_m is None or f.keypoint_rot is None:
+        return site_slip
+    return contact_point_slip_m_s(
+        f.keypoint_contact_pos_m, f.keypoint_pos_m, f.keypoint_rot, f.keypoint_normal,
+        f.object_pose, f.keypoint_on_object, f.dt_s,
+    )  # fmt: skip
 
 
 def _event_signals(f: RolloutFacts, slip_m_s: np.ndarray) -> dict[str, np.ndarray]:
@@ -153,9 +171,10 @@ def compute_metrics(
     res_frames = np.concatenate([[0.0], res])
     success, failure, end = classify(_outcome_inputs(f, res_frames), cfg)
     e = end + 1  # frames kept
-    slip = tangential_slip_speed_m_s(
+    site_slip = tangential_slip_speed_m_s(
         f.keypoint_pos_m, f.keypoint_normal, f.object_pose, f.keypoint_on_object, f.dt_s
     )
+    slip = slip_intervals(f, site_slip)
     in_contact = realised_contact(f)
     sched = f.schedule > 0.5
     lost = sched[:e] & ~in_contact[:e]
@@ -165,6 +184,7 @@ def compute_metrics(
     slip_peak, slip_k, slip_j = scheduled_slip_peak_at(
         slip[: e - 1], f.schedule[:e], in_contact[:e]
     )
+    site_peak = scheduled_slip_peak_at(site_slip[: e - 1], f.schedule[:e], in_contact[:e])[0]
     m: dict[str, float | int | bool | str] = {
         "phys/success": bool(success),
         "phys/failure_class": failure,
@@ -175,6 +195,8 @@ def compute_metrics(
         # where: the interval's first frame and the keypoint (-1 and "" where nothing slid)
         "phys/slip_peak_frame": slip_k,
         "phys/slip_peak_contact": _keypoint_name(f, slip_j),
+        # the same peak of the keypoint sites' motion (sessions 1-14's slip: counts rolling)
+        "phys/slip_site_peak_cm_s": site_peak,
         "phys/work_kj": work_kj(f.power_pos_w[: e - 1], f.dt_s),
         "phys/root_residual_peak_bw": float(np.max(res_kept)),
         "phys/root_residual_mean_bw": float(np.mean(res_kept)),

@@ -76,6 +76,51 @@ def tangential_slip_speed_m_s(
     return np.linalg.norm(v_t, axis=-1)
 
 
+def contact_point_slip_m_s(
+    contact_pos_m: np.ndarray,
+    keypoint_pos_m: np.ndarray,
+    keypoint_rot: np.ndarray,
+    keypoint_normal: np.ndarray,
+    object_pose: np.ndarray,
+    on_object: np.ndarray,
+    dt_s: float,
+) -> np.ndarray:
+    """Tangential sliding speed (m/s) at each keypoint's contact point, per interval.
+
+    The keypoint body's material point under its contact at frame k is carried rigidly (with
+    the keypoint's site frame) to frame k+1. Its tangential displacement, relative to the
+    partner's material point under it (the world for feet, the object for palms), over dt is
+    the slip. A foot or palm that rolls over its contact moves its site but not that point, so
+    rolling is not slip; a sole that slides moves it by the slide.
+
+    Args:
+      contact_pos_m: (T+1, M, 3) the keypoint's contact point (core.execute.frames).
+      keypoint_pos_m, keypoint_rot: (T+1, M, 3) and (T+1, M, 3, 3) site positions and frames.
+      keypoint_normal: (T+1, M, 3) unit contact normals (site z axes).
+      object_pose: (T+1, 7) object position and wxyz quaternion.
+      on_object: (M,) bool, True for keypoints whose contact partner is the object.
+      dt_s: frame spacing.
+
+    Returns:
+      (T, M) speeds for the intervals between frames k and k+1.
+    """
+    c = np.asarray(contact_pos_m, float)[:-1]
+    s0, s1 = keypoint_pos_m[:-1], keypoint_pos_m[1:]
+    r0, r1 = keypoint_rot[:-1], keypoint_rot[1:]
+    local = np.einsum("tmji,tmj->tmi", r0, c - s0)  # the point in the site's frame at k
+    moved = s1 + np.einsum("tmij,tmj->tmi", r1, local)
+    rot = quat_to_mat(object_pose[:, 3:7])
+    o0, o1 = object_pose[:-1, None, 0:3], object_pose[1:, None, 0:3]
+    o_local = np.einsum("tji,tmj->tmi", rot[:-1], c - o0)
+    o_moved = o1 + np.einsum("tij,tmj->tmi", rot[1:], o_local)
+    partner = np.where(np.asarray(on_object, bool)[None, :, None], o_moved - c, 0.0)
+    v = (moved - c - partner) / dt_s
+    n = 0.5 * (keypoint_normal[1:] + keypoint_normal[:-1])
+    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    v_t = v - np.sum(v * n, axis=-1, keepdims=True) * n
+    return np.linalg.norm(v_t, axis=-1)
+
+
 def scheduled_slip_peak_at(
     slip_m_s: np.ndarray, scheduled: np.ndarray, in_contact: np.ndarray
 ) -> tuple[float, int, int]:

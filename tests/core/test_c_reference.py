@@ -92,6 +92,36 @@ def test_c_frames_give_mjx_keypoint_contact_distances(sim_small):
     assert (c["nonfoot_floor"] == 0).all()
 
 
+def test_contact_points_of_a_sliding_stand_in_mjx_and_c(sim_small):
+    # the standing body (soles 2 mm in) and the same body slid 2 cm along (0.6, -0.8) in one
+    # frame: MJX and C give the same sole contact points, and their slip is 0.02 m / dt
+    import jax.numpy as jnp
+
+    from core.execute import layout
+    from core.execute.c_reference import frames_c
+    from core.execute.frames import frame_facts
+    from core.metrics.signals import contact_point_slip_m_s
+
+    sim = sim_small
+    lay = layout.make_layout(sim)
+    stand = np.asarray(sim.qpos_stand, float)
+    slid = stand.copy()
+    slid[:2] += [0.012, -0.016]
+    qs = np.stack([stand, slid])
+    c = frames_c(sim, qs, np.zeros((2, sim.mj_model.nv)))
+    for k, q in enumerate(qs):
+        d = layout._FORWARD["fn"](sim.mjx_model, jnp.asarray(q, jnp.float32))
+        mjx_cp = np.asarray(frame_facts(lay, sim.mjx_model, d)["keypoint_contact_pos"])
+        np.testing.assert_allclose(c["keypoint_contact_pos"][k, :2], mjx_cp[:2], atol=2e-5)
+    dt = 1 / 30
+    pose = np.tile([1.0, 0, 0.5, 1, 0, 0, 0], (2, 1))  # the object (not a partner of the feet)
+    v = contact_point_slip_m_s(
+        c["keypoint_contact_pos"], c["keypoint_pos"], c["keypoint_mat"],
+        c["keypoint_mat"][..., :, 2], pose, np.array([False, False, True, True]), dt,
+    )  # fmt: skip
+    np.testing.assert_allclose(v[0, :2], 0.02 / dt, rtol=1e-4)
+
+
 def test_c_layout_classifies_the_same_geom_pairs_as_the_mjx_layout(sim_small):
     # the C slots are MuJoCo's explicit pairs in pair order, MJX's its contact list: the slot
     # numbers differ, the geom pairs each group names must not

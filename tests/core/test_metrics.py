@@ -176,6 +176,44 @@ def test_foot_sliding_at_known_speed_gives_that_slip():
     assert (m["phys/slip_peak_frame"], m["phys/slip_peak_contact"]) == (-1, "")
 
 
+def test_contact_point_slip_counts_sliding_not_rolling():
+    """With contact points recorded, slip is the motion of the body's material point under the
+    contact: a palm rolling over its contact (its site sweeping round it) does not slip; a foot
+    whose contact point slides does, at the slide's speed."""
+    base = _facts()
+    n = 61
+    kp, normal = base.keypoint_pos_m.copy(), base.keypoint_normal.copy()
+    rot = np.tile(np.eye(3), (n, 4, 1, 1))
+    cpos = kp.copy()
+    cpos[:, 0:2, 2] = 0.0
+    cpos[:, 2] = kp[:, 2] + np.array([0.0, -0.05, 0.0])  # the palm's contact: 5 cm along -y
+    # the left palm rolls about the x axis through its contact point at 0.5 rad/s, its site
+    # (5 cm from the contact) sweeping at 2.5 cm/s; the box's face stays put under the contact
+    for k in range(n):
+        a = 0.5 * k * DT
+        r = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+        rot[k, 2] = r
+        kp[k, 2] = cpos[k, 2] + r @ (kp[0, 2] - cpos[0, 2])
+        normal[k, 2] = r @ np.array([0.0, -1.0, 0.0])
+    # the left foot slides +y at 0.12 m/s over frames 20-26 (site and contact point together)
+    shift = np.clip(np.arange(n) - 20, 0, 6) * 0.12 * DT
+    kp[:, 0, 1] += shift
+    cpos[:, 0, 1] += shift
+    names = ("l_foot", "r_foot", "l_palm", "r_palm")
+    f = _facts(keypoint_pos_m=kp, keypoint_normal=normal, keypoint_contact_pos_m=cpos,
+               keypoint_rot=rot, keypoint_names=names)  # fmt: skip
+    m, _ = compute_metrics(f)
+    assert m["phys/slip_peak_cm_s"] == pytest.approx(12.0, rel=1e-6)
+    assert m["phys/slip_peak_contact"] == "l_foot" and 20 <= m["phys/slip_peak_frame"] < 26
+    # the site-based figure counts the roll: the palm's site sweeps 2.5 cm/s
+    assert m["phys/slip_site_peak_cm_s"] == pytest.approx(12.0, rel=1e-6)
+    f = _facts(keypoint_pos_m=kp, keypoint_normal=normal, keypoint_contact_pos_m=cpos,
+               keypoint_rot=rot, schedule=np.tile([0.0, 1, 1, 1], (n, 1)))  # fmt: skip
+    m, _ = compute_metrics(f)  # the foot unscheduled: the rolling palm alone
+    assert m["phys/slip_peak_cm_s"] == pytest.approx(0.0, abs=1e-9)
+    assert m["phys/slip_site_peak_cm_s"] == pytest.approx(2.5, rel=1e-3)
+
+
 def test_slip_gate_is_the_realised_contact_not_the_site_height():
     # The gate is the keypoint's closest MuJoCo contact distance, not its site's height.
     kp = _facts().keypoint_pos_m.copy()
