@@ -41,6 +41,14 @@ def penetration_max_cm(contact_dist_m: np.ndarray) -> float:
     return float(max(0.0, -float(np.min(contact_dist_m))) * 100.0)
 
 
+def _tangential_speed(v: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """(T, M) |v| without its component along the interval's mean normal (frames k, k+1)."""
+    n = 0.5 * (normal[1:] + normal[:-1])
+    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
+    v_t = v - np.sum(v * n, axis=-1, keepdims=True) * n
+    return np.linalg.norm(v_t, axis=-1)
+
+
 def tangential_slip_speed_m_s(
     keypoint_pos_m: np.ndarray,
     keypoint_normal: np.ndarray,
@@ -70,10 +78,7 @@ def tangential_slip_speed_m_s(
     v_world = np.diff(p, axis=0) / dt_s
     v_rel = np.einsum("tij,tmj->tmi", rot[1:], np.diff(rel_obj, axis=0) / dt_s)
     v = np.where(np.asarray(on_object, bool)[None, :, None], v_rel, v_world)
-    n = 0.5 * (keypoint_normal[1:] + keypoint_normal[:-1])
-    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
-    v_t = v - np.sum(v * n, axis=-1, keepdims=True) * n
-    return np.linalg.norm(v_t, axis=-1)
+    return _tangential_speed(v, keypoint_normal)
 
 
 def contact_point_slip_m_s(
@@ -93,16 +98,9 @@ def contact_point_slip_m_s(
     the slip. A foot or palm that rolls over its contact moves its site but not that point, so
     rolling is not slip; a sole that slides moves it by the slide.
 
-    Args:
-      contact_pos_m: (T+1, M, 3) the keypoint's contact point (core.execute.frames).
-      keypoint_pos_m, keypoint_rot: (T+1, M, 3) and (T+1, M, 3, 3) site positions and frames.
-      keypoint_normal: (T+1, M, 3) unit contact normals (site z axes).
-      object_pose: (T+1, 7) object position and wxyz quaternion.
-      on_object: (M,) bool, True for keypoints whose contact partner is the object.
-      dt_s: frame spacing.
-
-    Returns:
-      (T, M) speeds for the intervals between frames k and k+1.
+    contact_pos_m (T+1, M, 3) is the keypoint's contact point (core.execute.frames) and
+    keypoint_rot (T+1, M, 3, 3) its site's frame; the other arguments and the (T, M) result are
+    tangential_slip_speed_m_s's.
     """
     c = np.asarray(contact_pos_m, float)[:-1]
     s0, s1 = keypoint_pos_m[:-1], keypoint_pos_m[1:]
@@ -115,10 +113,7 @@ def contact_point_slip_m_s(
     o_moved = o1 + np.einsum("tij,tmj->tmi", rot[1:], o_local)
     partner = np.where(np.asarray(on_object, bool)[None, :, None], o_moved - c, 0.0)
     v = (moved - c - partner) / dt_s
-    n = 0.5 * (keypoint_normal[1:] + keypoint_normal[:-1])
-    n = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
-    v_t = v - np.sum(v * n, axis=-1, keepdims=True) * n
-    return np.linalg.norm(v_t, axis=-1)
+    return _tangential_speed(v, keypoint_normal)
 
 
 def scheduled_slip_peak_at(
