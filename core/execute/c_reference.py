@@ -146,6 +146,7 @@ def frames_c(sim, qpos: np.ndarray, qvel: np.ndarray) -> dict[str, np.ndarray]:
            "keypoint_mat": np.full((n, len(kp), 3, 3), np.nan)}  # fmt: skip
     obj_pos, obj_mat = np.full((n, 3), np.nan), np.full((n, 3, 3), np.nan)
     cpos = np.full((n, len(kp), 3), np.nan)
+    owner = {s: j for j, slots in enumerate(lay.keypoint_slots) for s in slots if s >= 0}
     finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
     for k in np.nonzero(finite)[0]:
         d.qpos[:], d.qvel[:] = qpos[k], qvel[k]
@@ -159,7 +160,7 @@ def frames_c(sim, qpos: np.ndarray, qvel: np.ndarray) -> dict[str, np.ndarray]:
             dk[i] = mujoco.mj_geomDistance(m, d, *map(int, pairs[i]), BIG_GAP_M, fromto)
         dist[k] = dk
         out["keypoint_pos"][k] = d.site_xpos[kp]
-        cpos[k] = _keypoint_contact_point_c(d, slot, lay, d.site_xpos[kp])
+        cpos[k] = _keypoint_contact_point_c(d, slot, owner, d.site_xpos[kp])
         out["keypoint_mat"][k] = d.site_xmat[kp].reshape(-1, 3, 3)
         obj_pos[k], obj_mat[k] = d.xpos[obj_b], d.xmat[obj_b].reshape(3, 3)
     half = m.geom_size[lay.object_geom_id]
@@ -183,11 +184,11 @@ def frames_c(sim, qpos: np.ndarray, qvel: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def _keypoint_contact_point_c(d, slot: dict, lay, site_pos: np.ndarray) -> np.ndarray:
+def _keypoint_contact_point_c(d, slot: dict, owner: dict, site_pos: np.ndarray) -> np.ndarray:
     """(M, 3) as core.execute.frames.keypoint_contact_point, from MuJoCo C's contacts of each
-    keypoint's pair slots (the site where none is listed)."""
-    out, depth = np.array(site_pos, float), np.full(len(lay.keypoint_slots), np.inf)
-    owner = {s: j for j, slots in enumerate(lay.keypoint_slots) for s in slots if s >= 0}
+    keypoint's pair slots (slot: geom pair -> slot, owner: slot -> keypoint; the site where
+    none is listed)."""
+    out, depth = np.array(site_pos, float), np.full(len(site_pos), np.inf)
     for c in d.contact[: d.ncon]:
         j = owner.get(slot.get(frozenset((int(c.geom1), int(c.geom2))), -1))
         if j is not None and c.dist < depth[j]:

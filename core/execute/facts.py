@@ -70,7 +70,7 @@ def rollout_facts(
         stage_bound_frames=bounds,
         keypoint_names=tuple(KEYPOINTS),
         keypoint_contact_pos_m=f.get("keypoint_contact_pos"),
-        keypoint_rot=f["keypoint_mat"].reshape(*f["keypoint_mat"].shape[:2], 3, 3),
+        keypoint_rot=f["keypoint_mat"],
     )
 
 

@@ -103,17 +103,19 @@ def contact_point_slip_m_s(
     tangential_slip_speed_m_s's.
     """
     c = np.asarray(contact_pos_m, float)[:-1]
-    s0, s1 = keypoint_pos_m[:-1], keypoint_pos_m[1:]
-    r0, r1 = keypoint_rot[:-1], keypoint_rot[1:]
-    local = np.einsum("tmji,tmj->tmi", r0, c - s0)  # the point in the site's frame at k
-    moved = s1 + np.einsum("tmij,tmj->tmi", r1, local)
-    rot = quat_to_mat(object_pose[:, 3:7])
-    o0, o1 = object_pose[:-1, None, 0:3], object_pose[1:, None, 0:3]
-    o_local = np.einsum("tji,tmj->tmi", rot[:-1], c - o0)
-    o_moved = o1 + np.einsum("tij,tmj->tmi", rot[1:], o_local)
+    moved = _carried(c, keypoint_pos_m, keypoint_rot)
+    rot = quat_to_mat(object_pose[:, 3:7])[:, None]  # (T+1, 1, 3, 3): one frame for all M
+    o_moved = _carried(c, object_pose[:, None, 0:3], rot)
     partner = np.where(np.asarray(on_object, bool)[None, :, None], o_moved - c, 0.0)
     v = (moved - c - partner) / dt_s
     return _tangential_speed(v, keypoint_normal)
+
+
+def _carried(p: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """Points p (T, M, 3) at frames 0..T-1 carried rigidly with the frames (pos (T+1, ..., 3),
+    rot (T+1, ..., 3, 3)) to frames 1..T."""
+    local = np.einsum("...ji,...j->...i", rot[:-1], p - pos[:-1])
+    return pos[1:] + np.einsum("...ij,...j->...i", rot[1:], local)
 
 
 def scheduled_slip_peak_at(

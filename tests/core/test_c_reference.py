@@ -64,14 +64,22 @@ def test_on_frame_sees_each_control_step_state(sim_small):
         np.testing.assert_array_equal(qk, out["qpos"][k])
 
 
-def test_c_frames_give_mjx_keypoint_contact_distances(sim_small):
-    # frames_c (MuJoCo C) must gate contacts as MJX's frame_facts does: standing (soles
-    # STAND_SINK_M = 2 mm in) and the whole body raised 4 mm (soles ~2 mm up: no contact).
+def _mjx_frame(sim, lay, q) -> dict:
+    """MJX's frame_facts of the still pose q (the layout's jitted stand-pose forward)."""
     import jax.numpy as jnp
 
     from core.execute import layout
-    from core.execute.c_reference import frames_c
     from core.execute.frames import frame_facts
+
+    d = layout._FORWARD["fn"](sim.mjx_model, jnp.asarray(q, jnp.float32))
+    return frame_facts(lay, sim.mjx_model, d)
+
+
+def test_c_frames_give_mjx_keypoint_contact_distances(sim_small):
+    # frames_c (MuJoCo C) must gate contacts as MJX's frame_facts does: standing (soles
+    # STAND_SINK_M = 2 mm in) and the whole body raised 4 mm (soles ~2 mm up: no contact).
+    from core.execute import layout
+    from core.execute.c_reference import frames_c
 
     sim = sim_small
     lay = layout.make_layout(sim)
@@ -81,10 +89,10 @@ def test_c_frames_give_mjx_keypoint_contact_distances(sim_small):
     qs = np.stack([stand, up])
     c = frames_c(sim, qs, np.zeros((2, sim.mj_model.nv)))
     for k, q in enumerate(qs):
-        d = layout._FORWARD["fn"](sim.mjx_model, jnp.asarray(q, jnp.float32))
-        mjx_kcd = np.asarray(frame_facts(lay, sim.mjx_model, d)["keypoint_contact_dist"])
+        f = _mjx_frame(sim, lay, q)
+        mjx_kcd = np.asarray(f["keypoint_contact_dist"])
         np.testing.assert_allclose(c["keypoint_contact_dist"][k, :2], mjx_kcd[:2], atol=2e-5)
-        mjx_gap = np.asarray(frame_facts(lay, sim.mjx_model, d)["keypoint_gap"])
+        mjx_gap = np.asarray(f["keypoint_gap"])
         np.testing.assert_allclose(c["keypoint_gap"][k], mjx_gap, atol=1e-5)  # feet and palms
     kcd = c["keypoint_contact_dist"][:, :2]
     np.testing.assert_allclose(kcd - kcd[0], [[0, 0], [0.004, 0.004]], atol=1e-6)
@@ -95,11 +103,8 @@ def test_c_frames_give_mjx_keypoint_contact_distances(sim_small):
 def test_contact_points_of_a_sliding_stand_in_mjx_and_c(sim_small):
     # the standing body (soles 2 mm in) and the same body slid 2 cm along (0.6, -0.8) in one
     # frame: MJX and C give the same sole contact points, and their slip is 0.02 m / dt
-    import jax.numpy as jnp
-
     from core.execute import layout
     from core.execute.c_reference import frames_c
-    from core.execute.frames import frame_facts
     from core.metrics.signals import contact_point_slip_m_s
 
     sim = sim_small
@@ -110,8 +115,7 @@ def test_contact_points_of_a_sliding_stand_in_mjx_and_c(sim_small):
     qs = np.stack([stand, slid])
     c = frames_c(sim, qs, np.zeros((2, sim.mj_model.nv)))
     for k, q in enumerate(qs):
-        d = layout._FORWARD["fn"](sim.mjx_model, jnp.asarray(q, jnp.float32))
-        mjx_cp = np.asarray(frame_facts(lay, sim.mjx_model, d)["keypoint_contact_pos"])
+        mjx_cp = np.asarray(_mjx_frame(sim, lay, q)["keypoint_contact_pos"])
         np.testing.assert_allclose(c["keypoint_contact_pos"][k, :2], mjx_cp[:2], atol=2e-5)
     dt = 1 / 30
     pose = np.tile([1.0, 0, 0.5, 1, 0, 0, 0], (2, 1))  # the object (not a partner of the feet)
