@@ -8,7 +8,7 @@ import time
 import mujoco
 import numpy as np
 
-from core.draft.balance import balance
+from core.draft.balance import balance, smooth
 from core.draft.diagnostics import diagnostics
 from core.draft.facts import KP, body_facts, goal_pose, object_pose0, scene_boxes
 from core.draft.fk import fk_model
@@ -16,6 +16,7 @@ from core.draft.footsteps import plan_steps
 from core.draft.frames import rz
 from core.draft.keyframes import Keyframer, hinge_ranges_rad, ik_geometry
 from core.draft.plan import Infeasible, check_reach, task_plan
+from core.draft.profiles import minjerk
 from core.draft.schedule import phase_gates, relative_transforms
 from core.draft.solve_keys import solve_keyframes, world_qpos
 from core.draft.stages import STAGES, HorizonTooShort, plan_stages
@@ -26,6 +27,8 @@ from core.draft.types import Draft
 UNTARGETED_DECAY = 0.9  # per frame
 COLLISION_INFEASIBLE_M = 0.01  # body-scene penetration that makes a draft infeasible
 BALANCE_PAST_PICKUP_S = 0.3  # the COM-over-support pass runs until this long into the carry
+PELVIS_Z_SMOOTH_S = 0.1  # sigma of the pelvis height's smoothing (lowered_pelvis_height)
+PELVIS_Z_RAMP_S = 0.3  # ... blended in from the carry's start over this long
 
 
 def _infeasible(sim, t, reason: str, goal, goal_quat, diag: dict) -> Draft:
@@ -51,13 +54,16 @@ def _qvel(m: mujoco.MjModel, qpos: np.ndarray, dt: float) -> np.ndarray:
     return v
 
 
-def _correct_all(sim, tl, root_shift=None, root_free=None) -> tuple[np.ndarray, np.ndarray]:
+def _correct_all(
+    sim, tl, root_shift=None, root_free=None, root_z=None
+) -> tuple[np.ndarray, np.ndarray]:
     """World qpos per frame: nominal pose in the moving stance frame, object on its path, limbs
     corrected onto planted feet / grasping palms, each frame warm-started from the previous
     frame's correction (so the limb solution does not jump between IK branches). Without
     `root_shift` the correction may also shift the pelvis; with it (K, 3) the pelvis is the
     nominal one plus that shift and only the limbs move, except by `root_free` (K,) in [0, 1]
-    (the weight of the pelvis in the correction, 1 = as without a shift).
+    (the weight of the pelvis in the correction, 1 = as without a shift). With `root_z` (K,)
+    the pelvis height is that, and the legs alone reach the feet.
     Returns (qpos (K, nq), worst limb position error per frame (K,))."""
     m = sim.mj_model
     d = mujoco.MjData(m)
@@ -75,6 +81,8 @@ def _correct_all(sim, tl, root_shift=None, root_free=None) -> tuple[np.ndarray, 
             q[0:3] += root_shift[k]
         nominal = q.copy()
         q[limb_adr] += prev_delta[limb_adr]
+        if root_z is not None:
+            q[2] = root_z[k]
         targets = {n: (tl.feet_pos[k, i], rz(float(tl.feet_yaw[k, i])) @ foot_rot[i], 1.0)
                    for i, n in enumerate(("l_foot", "r_foot"))}  # fmt: skip
         if tl.palm_active[k]:
@@ -93,6 +101,8 @@ def _correct_all(sim, tl, root_shift=None, root_free=None) -> tuple[np.ndarray, 
         root_w = ROOT_W if root_shift is None else ROOT_W * float(root_free[k])
         # in the walk the legs take the pelvis drop: its height stays (almost) the nominal's
         axes = np.array([1.0, 1.0, ROOT_Z_SHARE if tl.walk_drop_m[k] > 0 else 1.0])
+        if root_z is not None:
+            axes[2] = 0.0
         out[k], errs[k] = correct_frame(m, d, tab, q, targets, root_w * axes, tl.palm_roll_share)
         prev_delta = out[k] - nominal
     return out, errs
@@ -174,7 +184,17 @@ def _assemble(sim, t, tl, sp, goal, goal_quat) -> Draft:
     # balanced over the pick-up (reach, grasp, lift: where the executed humanoid fell); at the
     # platform a pelvis shift re-corrected the held arms with 2.4 rad/s elbow jumps
     until = sp.span("carry")[0] + BALANCE_PAST_PICKUP_S
-    qpos, track_err, bal = balance(sim, tl, lambda *a: _correct_all(sim, tl, *a), dt, until)
+    calls = []
+
+    def correct(*a):
+        calls.append(a)
+        return _correct_all(sim, tl, *a)
+
+    qpos, track_err, bal = balance(sim, tl, correct, dt, until)
+    z = lowered_pelvis_height(qpos[:, 2], t, sp.span("carry")[0])
+    shift, free = (*calls[-1], None)[:2]
+    bal["pelvis_lowered_max_m"] = float((qpos[:, 2] - z).max())
+    qpos, track_err = _correct_all(sim, tl, shift, free, z)
     qvel = _qvel(sim.mj_model, qpos, dt)
     events = {k: int(np.ceil(v / dt - 1e-9)) for k, v in tl.events_s.items()}
     frames = np.arange(len(t))
@@ -193,6 +213,19 @@ def _assemble(sim, t, tl, sp, goal, goal_quat) -> Draft:
         events=events, goal_pos=goal, goal_quat=goal_quat, feasible=True, reason="",
         diagnostics=track,
     )  # fmt: skip
+
+
+def lowered_pelvis_height(z: np.ndarray, t: np.ndarray, t0: float) -> np.ndarray:
+    """The corrected pelvis height z (K,) smoothed over PELVIS_Z_SMOOTH_S and never raised,
+    from t0 (the carry) on, blended in over PELVIS_Z_RAMP_S. Where the pelvis rises to stand
+    over straightening legs (the walk's end) the corrected height stops within two frames as
+    the knees reach full extension: knees 15.6 -> 7.7 -> 0 deg, 6,900 deg/s^2, and the executed
+    stance feet slid 1.4 cm in one frame (BENCHMARKS "Where the successes' slip comes from").
+    A lower pelvis is always reachable, so the knees stay bent through the corner instead."""
+    sig = PELVIS_Z_SMOOTH_S / float(t[1] - t[0])
+    col = z[:, None]
+    low = np.minimum(smooth(np.minimum(col, smooth(col, sig)), sig), col)[:, 0]
+    return z + minjerk((t - t0) / PELVIS_Z_RAMP_S) * (low - z)
 
 
 def _keypoint_frames(sim, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -39,6 +39,9 @@ PENETRATION_BOUND_M = 0.002
 PALM_ROLL_BOUND_DEG = 30.0
 PALM_TILT_BOUND_DEG = 15.0
 PALM_ROLL_BOUND_HIGH_DEG = 40.0
+# a planted leg's knee acceleration (deg/s^2 between consecutive frames): 5,960 when the walk's
+# end snapped the knees straight, 2,232 with the drafter's lowered_pelvis_height
+PLANTED_KNEE_ACC_BOUND_DEG_S2 = 4000.0
 
 
 def _spec(data: dict, **changes):
@@ -133,6 +136,25 @@ def test_the_walk_keeps_its_pelvis_drop_on_bent_knees(nominal):
     assert drop.min() > 0.04, drop.min()  # the gait's nominal drop is ~6 cm
     vz = np.abs(np.diff(np.asarray(d.qpos)[k0:k1, 2])) / dt
     assert vz.max() < 0.3, vz.max()
+
+
+def test_planted_knees_do_not_snap_straight(nominal):
+    """A planted leg's knee never accelerates faster than PLANTED_KNEE_ACC_BOUND. At the walk's
+    end the pelvis rose to stand height while the legs straightened: the knees went 15.6 -> 7.7
+    -> 0 deg in two frames (5,960 deg/s^2 in this draft, 6,900 in the 10.4 kg eval trial) and the
+    executed stance feet slid 1.4 cm in one frame, the successes' slip peak. The drafter's
+    lowered_pelvis_height keeps them bent through that corner (2,232 deg/s^2)."""
+    sim, d = nominal
+    dt = float(sim.spec.execution.dt_s)
+    names = list(sim.hinge_names)
+    q = np.asarray(d.qpos)
+    on = np.asarray(d.contacts)[:, :2] > 0
+    for i, side in enumerate("lr"):
+        knee = q[:, sim.hinge_qpos_adr[names.index(f"{side}_knee_flex")]]
+        planted = on[:-2, i] & on[1:-1, i] & on[2:, i]
+        acc = np.degrees(np.abs(np.diff(knee, 2)) / dt**2)[planted]
+        assert acc.max() < PLANTED_KNEE_ACC_BOUND_DEG_S2, (side, acc.max())
+    assert d.diagnostics["balance"]["pelvis_lowered_max_m"] < 0.02
 
 
 def test_the_retreat_keeps_the_com_over_the_feet(nominal):
