@@ -1,0 +1,96 @@
+"""Score trial specs on the C reference: outcome, slip peak and the draft's planted-knee figures.
+
+    .venv/bin/python bench/export_trials.py --out /tmp/trials
+    .venv/bin/python bench/score_trials_c.py /tmp/trials/s0_i0.yaml [more specs ...]
+
+Per spec, one JSON line. The law is bench/diag_execution.py's: the cached draft, its ID
+feed-forward and the PD law, no optimisation (core.execute.c_reference.rollout_c). The metrics
+are the product's (core.execute.c_reference.score_c): success, failure class, end frame, slip peak
+(contact point) and where the site-based peak is, penetration. The draft's figures are the peak
+knee acceleration over frames where that foot is planted on three consecutive frames (deg/s²,
+frame, side), each knee's minimum angle, and the pelvis's peak vertical speed. Drafts and
+feed-forwards are cached in /tmp under a hash of the spec and of every core/*.py, so a worktree
+with other code gets its own.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
+
+
+def _key(spec_path: Path) -> str:
+    import core
+
+    h = hashlib.sha1(spec_path.read_bytes())
+    for f in sorted(Path(core.__file__).parent.rglob("*.py")):
+        h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def draft_figures(sim, draft) -> dict:
+    names = list(sim.hinge_names)
+    adr = np.asarray(sim.hinge_qpos_adr)
+    dt = float(sim.spec.execution.dt_s)
+    q = np.asarray(draft.qpos)
+    on = np.asarray(draft.contacts)[:, :2] > 0
+    peak, kmin = (0.0, 0, ""), {}
+    for i, side in enumerate("lr"):
+        knee = q[:, adr[names.index(f"{side}_knee_flex")]]
+        planted = on[:-2, i] & on[1:-1, i] & on[2:, i]
+        acc = np.degrees(np.abs(np.diff(knee, 2)) / dt**2) * planted
+        peak = max(peak, (float(acc.max()), int(acc.argmax()) + 1, side))
+        kmin[side] = round(float(np.degrees(knee.min())), 1)
+    vz = np.abs(np.diff(q[:, 2])) / dt
+    return {"planted_knee_acc_peak": [round(peak[0]), peak[1], peak[2]], "knee_min_deg": kmin,
+            "pelvis_vz_peak_m_s": [round(float(vz.max()), 3), int(vz.argmax())]}  # fmt: skip
+
+
+def score(path: Path) -> dict:
+    from diag_execution import _cached, id_feedforward, product_metrics
+
+    from core.draft import make_draft
+    from core.execute.c_reference import Gains, rollout_c
+    from core.model import build
+    from core.spec import load_spec
+
+    t0 = time.perf_counter()
+    spec = load_spec(path)
+    sim = build(spec)
+    key = _key(path)
+    draft = _cached(Path(f"/tmp/exechoi_score_draft_{key}.pkl"), lambda: make_draft(sim))
+    hinge, root = _cached(Path(f"/tmp/exechoi_score_ff_{key}.pkl"),
+                          lambda: id_feedforward(sim, draft))  # fmt: skip
+    tl, rl = np.asarray(sim.torque_limit), np.asarray(sim.residual_limit)
+    tau_ff = np.concatenate([np.clip(hinge, -tl, tl), np.clip(root, -rl, rl)], axis=1)
+    out = rollout_c(sim.mj_model, Gains.from_sim(sim), np.asarray(sim.hinge_qpos_adr),
+                    np.asarray(draft.qpos, float), np.asarray(draft.qvel[0], float), tau_ff,
+                    spec.execution.substeps)  # fmt: skip
+    pm = product_metrics(sim, draft, out)
+    return {"spec": path.stem, "mass_kg": round(float(spec.object.mass_kg), 2),
+            "success": pm["success"], "failure_class": pm["failure_class"],
+            "end_frame": pm["end_frame"], "slip_peak_cm_s": round(pm["slip_peak_cm_s"], 2),
+            "site_slip_peak": pm["slip_peak"],
+            "penetration_max_cm": round(pm["penetration_max_cm"], 3),
+            **draft_figures(sim, draft), "s": round(time.perf_counter() - t0, 1)}  # fmt: skip
+
+
+def main() -> int:
+    if len(sys.argv) < 2:
+        print(__doc__, file=sys.stderr)
+        return 2
+    for arg in sys.argv[1:]:
+        print(json.dumps(score(Path(arg))), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
