@@ -84,8 +84,12 @@ def _host_pass(sim: Any, arrays: dict[str, np.ndarray], qpos: np.ndarray) -> dic
         qvel is not None and tau is not None and qvel.shape == (n, m.nv) and tau.shape[1] == m.nu
     )
     kp_ids = np.asarray(sim.keypoint_site_ids, int)
+    kp_body = m.site_bodyid[kp_ids]
+    obj = int(sim.body_ids["object"])
+    human = {b for b in range(1, m.nbody) if b != obj}
     kp_pos = np.zeros((n, len(kp_ids), 3))
-    kp_normal = np.zeros((n, len(kp_ids), 3))
+    kp_rot = np.zeros((n, len(kp_ids), 3, 3))
+    kp_contact = np.zeros((n, len(kp_ids), 3))
     pen = np.zeros((n, m.nbody))
     touching = np.zeros((n, m.nbody), bool)
     contacts = []
@@ -98,17 +102,25 @@ def _host_pass(sim: Any, arrays: dict[str, np.ndarray], qpos: np.ndarray) -> dic
         else:
             mujoco.mj_fwdPosition(m, d)
         kp_pos[k] = d.site_xpos[kp_ids]
-        kp_normal[k] = d.site_xmat[kp_ids].reshape(-1, 3, 3)[:, :, 2]
+        kp_rot[k] = d.site_xmat[kp_ids].reshape(-1, 3, 3)
+        kp_contact[k] = kp_pos[k]
+        depth = np.full(len(kp_ids), np.inf)
         for i in range(d.ncon):
             c = d.contact[i]
-            for g in (c.geom1, c.geom2):
-                b = int(m.geom_bodyid[g])
+            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+            for b in (b1, b2):
                 pen[k, b] = max(pen[k, b], -float(c.dist) * 100.0)
                 touching[k, b] |= float(c.dist) < CONTACT_GAP_M
+            for j, kb in enumerate(kp_body):  # the keypoint's deepest contact with its partner
+                other = b2 if kb == b1 else b1 if kb == b2 else None
+                partner_ok = other == obj if KEYPOINT_ON_OBJECT[j] else other not in human | {obj}
+                if other is not None and partner_ok and c.dist < depth[j]:
+                    kp_contact[k, j], depth[j] = c.pos, c.dist
         contacts.append(_frame_contacts(m, d, with_force))
     return {
         "kp_pos": kp_pos,
-        "kp_normal": kp_normal,
+        "kp_rot": kp_rot,
+        "kp_contact": kp_contact,
         "pen_cm": pen,
         "touching": touching,
         "contacts": contacts,
@@ -132,8 +144,10 @@ def _effort_pct(sim: Any, tau: np.ndarray | None, n: int) -> np.ndarray:
 
 
 def _slip_cm_s(sim: Any, host: dict[str, Any], qpos: np.ndarray, dt_s: float) -> np.ndarray:
-    """(n, nbody) tangential slip of each keypoint over its partner while touching, cm/s."""
-    from core.metrics.signals import tangential_slip_speed_m_s
+    """(n, nbody) tangential slip of each keypoint over its partner while touching, cm/s: the
+    product's slip (core.metrics.signals.contact_point_slip_m_s, at the keypoint's deepest
+    contact with its partner), so a foot or palm rolling over its contact does not light up."""
+    from core.metrics.signals import contact_point_slip_m_s
 
     m = sim.mj_model
     n = qpos.shape[0]
@@ -141,9 +155,9 @@ def _slip_cm_s(sim: Any, host: dict[str, Any], qpos: np.ndarray, dt_s: float) ->
     if n < 2:
         return out
     a = int(sim.object_qpos_adr)
-    slip = tangential_slip_speed_m_s(
-        host["kp_pos"], host["kp_normal"], qpos[:, a : a + 7], KEYPOINT_ON_OBJECT, dt_s
-    )
+    normal = host["kp_rot"][:, :, :, 2]
+    slip = contact_point_slip_m_s(host["kp_contact"], host["kp_pos"], host["kp_rot"], normal,
+                                  qpos[:, a : a + 7], KEYPOINT_ON_OBJECT, dt_s)  # fmt: skip
     slip = np.concatenate([np.zeros((1, slip.shape[1])), slip], axis=0) * 100.0
     for j, sid in enumerate(np.asarray(sim.keypoint_site_ids, int)):
         b = int(m.site_bodyid[sid])

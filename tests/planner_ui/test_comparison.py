@@ -84,3 +84,60 @@ def test_effort_signal_is_torque_over_strength(sim, scenes) -> None:
     assert sc.body_signal["effort"][3, forearm] == pytest.approx(30.0, rel=1e-6)
     assert sc.body_signal["effort"][4, forearm] == pytest.approx(27.716, rel=1e-4)
     assert sc.body_signal["effort"][0, forearm] == pytest.approx(0.3 * 100 * np.sin(np.pi / 8))
+
+
+def test_slip_signal_is_the_planted_feet_sliding_speed(sim, small_spec_data) -> None:
+    """The whole worker slides 1 cm per frame over the floor on its planted feet: the feet
+    bodies light up at 1 cm / dt (the contact point's slide relative to the floor), standing
+    still they read 0, and a body off the floor (the head) reads 0 either way."""
+    dt = float(sim.spec.execution.dt_s)
+    m = sim.mj_model
+    feet = [int(m.site_bodyid[sim.keypoint_site_ids[j]]) for j in (0, 1)]
+    head = m.body("head").id
+
+    def slip(step_m: float) -> np.ndarray:
+        q = np.tile(np.asarray(sim.qpos_stand, float), (5, 1))
+        q[:, 0] += step_m * np.arange(5)
+        vd = VariantData(
+            job_id="7" * 8 + "-0000-0000-0000-000000000000", spec=small_spec_data,
+            method="draft-only", kind="execute", spec_name="slide", metrics={},
+            arrays={"qpos": q},
+        )  # fmt: skip
+        return derive(sim, vd).body_signal["slip"]
+
+    moving, still = slip(0.01), slip(0.0)
+    for b in feet:
+        np.testing.assert_allclose(moving[1:, b], 1.0 / dt, rtol=1e-6)
+        np.testing.assert_allclose(still[:, b], 0.0, atol=1e-9)
+    assert moving[:, head].max() == 0.0
+
+
+def test_slip_signal_ignores_a_foot_turning_on_its_contact(sim, small_spec_data) -> None:
+    """The worker turns about a vertical axis through the left sole's contact point: the left
+    foot's site moves, but the sole's material point on the floor does not, so its slip reads
+    ~0 (the site-based figure read the site's speed); the right foot slides and lights up."""
+    from scipy.spatial.transform import Rotation
+
+    from planner_ui.variant import _host_pass
+
+    dt = float(sim.spec.execution.dt_s)
+    m = sim.mj_model
+    q0 = np.asarray(sim.qpos_stand, float)
+    p = _host_pass(sim, {}, q0[None])["kp_contact"][0, 0]
+    q = np.tile(q0, (5, 1))
+    for k in range(5):
+        r = Rotation.from_rotvec([0.0, 0.0, 0.02 * k])
+        q[k, 0:3] = p + r.apply(q0[0:3] - p)
+        w, x, y, z = q0[3:7]
+        q[k, 3:7] = np.roll((r * Rotation.from_quat([x, y, z, w])).as_quat(), 1)
+    vd = VariantData(
+        job_id="8" * 8 + "-0000-0000-0000-000000000000", spec=small_spec_data,
+        method="draft-only", kind="execute", spec_name="turn", metrics={}, arrays={"qpos": q},
+    )  # fmt: skip
+    sc = derive(sim, vd)
+    left, right = (int(m.site_bodyid[sim.keypoint_site_ids[j]]) for j in (0, 1))
+    host = _host_pass(sim, {}, q)
+    site_speed = np.linalg.norm(np.diff(host["kp_pos"][:, 0], axis=0), axis=-1) / dt * 100
+    assert site_speed.min() > 0.5  # the left foot's site moves (cm/s) ...
+    assert sc.body_signal["slip"][1:, left].max() < 0.05  # ... its contact does not slide
+    assert sc.body_signal["slip"][1:, right].min() > 1.0
