@@ -85,8 +85,8 @@ def _host_pass(sim: Any, arrays: dict[str, np.ndarray], qpos: np.ndarray) -> dic
     )
     kp_ids = np.asarray(sim.keypoint_site_ids, int)
     kp_body = m.site_bodyid[kp_ids]
-    obj = int(sim.body_ids["object"])
-    human = {b for b in range(1, m.nbody) if b != obj}
+    # each keypoint's partner body: the box for the palms, the world (floor, scene) for the feet
+    partner = np.where(KEYPOINT_ON_OBJECT, int(sim.body_ids["object"]), 0)
     kp_pos = np.zeros((n, len(kp_ids), 3))
     kp_rot = np.zeros((n, len(kp_ids), 3, 3))
     kp_contact = np.zeros((n, len(kp_ids), 3))
@@ -113,8 +113,7 @@ def _host_pass(sim: Any, arrays: dict[str, np.ndarray], qpos: np.ndarray) -> dic
                 touching[k, b] |= float(c.dist) < CONTACT_GAP_M
             for j, kb in enumerate(kp_body):  # the keypoint's deepest contact with its partner
                 other = b2 if kb == b1 else b1 if kb == b2 else None
-                partner_ok = other == obj if KEYPOINT_ON_OBJECT[j] else other not in human | {obj}
-                if other is not None and partner_ok and c.dist < depth[j]:
+                if other == partner[j] and c.dist < depth[j]:
                     kp_contact[k, j], depth[j] = c.pos, c.dist
         contacts.append(_frame_contacts(m, d, with_force))
     return {
