@@ -2,6 +2,12 @@
 
     .venv/bin/python bench/export_trials.py --out /tmp/trials
     .venv/bin/python bench/score_trials_c.py /tmp/trials/s0_i0.yaml [more specs ...]
+    .venv/bin/python bench/score_trials_c.py --pairs --timeconst 0.01 /tmp/trials/*.yaml
+
+`--pairs` adds each contact pair's deepest penetration (cm) and its frame, deepest first;
+`--timeconst S` overrides execution.contact_timeconst_s (the contacts' solref time constant, still
+raised to 2 timesteps); the cached draft and feed-forward do not depend on it (the feed-forward
+is contact-free inverse dynamics).
 
 Per spec, one JSON line. The law is bench/diag_execution.py's: the cached draft, its ID
 feed-forward and the PD law, no optimisation (core.execute.c_reference.rollout_c). The metrics
@@ -15,6 +21,7 @@ with other code gets its own.
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import json
 import sys
@@ -54,7 +61,23 @@ def draft_figures(sim, draft) -> dict:
             "pelvis_vz_peak_m_s": [round(float(vz.max()), 3), int(vz.argmax())]}  # fmt: skip
 
 
-def score(path: Path) -> dict:
+def pair_penetration(sim, out, top: int = 4) -> list:
+    """[(pair 'geom1/geom2', deepest penetration cm, frame)], deepest first, top few."""
+    from core.execute.c_reference import frames_c
+
+    m = sim.mj_model
+    dist = frames_c(sim, out["qpos"], out["qvel"])["contact_dist"]
+    rows = []
+    for i in range(m.npair):
+        col = np.where(np.isfinite(dist[:, i]), dist[:, i], np.inf)
+        k = int(col.argmin())
+        if col[k] < 0:
+            g1, g2 = (m.geom(int(g)).name for g in (m.pair_geom1[i], m.pair_geom2[i]))
+            rows.append((f"{g1}/{g2}", round(-100.0 * float(col[k]), 3), k))
+    return sorted(rows, key=lambda r: -r[1])[:top]
+
+
+def score(path: Path, pairs: bool = False, timeconst: float | None = None) -> dict:
     from diag_execution import _cached, id_feedforward, product_metrics
 
     from core.draft import make_draft
@@ -64,6 +87,9 @@ def score(path: Path) -> dict:
 
     t0 = time.perf_counter()
     spec = load_spec(path)
+    if timeconst is not None:
+        ex = spec.execution.model_copy(update={"contact_timeconst_s": timeconst})
+        spec = spec.model_copy(update={"execution": ex})
     sim = build(spec)
     key = _key(path)
     draft = _cached(Path(f"/tmp/exechoi_score_draft_{key}.pkl"), lambda: make_draft(sim))
@@ -75,20 +101,24 @@ def score(path: Path) -> dict:
                     np.asarray(draft.qpos, float), np.asarray(draft.qvel[0], float), tau_ff,
                     spec.execution.substeps)  # fmt: skip
     pm = product_metrics(sim, draft, out)
+    extra = {"pen_pairs": pair_penetration(sim, out)} if pairs else {}
     return {"spec": path.stem, "mass_kg": round(float(spec.object.mass_kg), 2),
             "success": pm["success"], "failure_class": pm["failure_class"],
             "end_frame": pm["end_frame"], "slip_peak_cm_s": round(pm["slip_peak_cm_s"], 2),
             "site_slip_peak": pm["slip_peak"],
             "penetration_max_cm": round(pm["penetration_max_cm"], 3),
-            **draft_figures(sim, draft), "s": round(time.perf_counter() - t0, 1)}  # fmt: skip
+            **draft_figures(sim, draft), **extra,
+            "s": round(time.perf_counter() - t0, 1)}  # fmt: skip
 
 
 def main() -> int:
-    if len(sys.argv) < 2:
-        print(__doc__, file=sys.stderr)
-        return 2
-    for arg in sys.argv[1:]:
-        print(json.dumps(score(Path(arg))), flush=True)
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("specs", nargs="+", type=Path)
+    ap.add_argument("--pairs", action="store_true", help="per-pair deepest penetration")
+    ap.add_argument("--timeconst", type=float, help="execution.contact_timeconst_s (s)")
+    a = ap.parse_args()
+    for path in a.specs:
+        print(json.dumps(score(path, a.pairs, a.timeconst)), flush=True)
     return 0
 
 

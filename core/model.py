@@ -30,7 +30,6 @@ KEYPOINTS: tuple[str, ...] = ("l_foot", "r_foot", "l_palm", "r_palm")
 RESIDUAL_NAMES: tuple[str, ...] = ("res_fx", "res_fy", "res_fz", "res_mx", "res_my", "res_mz")
 GRAVITY_M_S2 = 9.81
 SOLIMP = (0.9, 0.95, 0.001, 0.5, 2.0)  # MuJoCo's default impedance curve
-BASE_TIMECONST_S = 0.02  # MuJoCo's default contact time constant, raised to 2 * timestep
 PD_HOLD_RAD = 0.1  # kp = torque limit / PD_HOLD_RAD (full torque at 0.1 rad error); at 0.25
 # the ankles (kp ~ 9.6 N m/rad per kg) were weaker than the toppling stiffness m g h_com of a
 # 95th-percentile man (h_com ~ 1.03 m) and the PD pose hold fell
@@ -189,7 +188,7 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
     timestep_s = _options(spec_mj, spec)
     info = add_humanoid(spec_mj, stature_m, mass_kg, spec.worker.sex)
     add_scene(spec_mj, spec.scene, spec.object, base_dir)
-    timeconst_s = max(BASE_TIMECONST_S, 2.0 * timestep_s)
+    timeconst_s = max(spec.execution.contact_timeconst_s, 2.0 * timestep_s)
     pairs = contact_pairs(spec.scene, spec.object, spec.execution.grip_torsion_m)
     add_contact_pairs(spec_mj, pairs, (timeconst_s, 1.0), SOLIMP)
     torque_limit = torque_limits_nm(mass_kg)

@@ -265,6 +265,14 @@ class ExecutionSpec(_Strict):
     # model lacks. With condim 3 (0) the two-palm grip is a pivot: on the nominal draft the box
     # turned 66 deg in the hands during the place and was set down on its side.
     grip_torsion_m: float = _f(0.0, 0.2, "m", 0.08, "palm-object torsional friction (0 = condim 3)")
+    # The contacts' solref time constant (damping ratio 1), raised to 2 timesteps (MuJoCo's
+    # stability floor). MuJoCo's default 0.02 s let the feet sink 0.5-1.1 cm into the floor
+    # under the body's weight and at touchdown, the paper's Pen figure; at 0.01 s the eight eval
+    # trials' deepest penetration fell to 0.22-0.54 cm and their slip peaks with it (BENCHMARKS
+    # "Stiffer contacts (session 17)").
+    contact_timeconst_s: float = _f(
+        0.0, 0.1, "s", 0.01, "contact time constant (raised to 2 timesteps)"
+    )
     # The root residual's PD damps toward the draft's root velocity (true) or toward rest
     # (false): damped toward rest it pulls a walking pelvis back by kd x speed (340 N at
     # 0.4 m/s, 8 x a 5 % BW bound), so the residual sits at its bound through the walk.

@@ -21,6 +21,7 @@ execution: {dt_s: 0.033333, substeps: 8, horizon: 300, iterations: 40, lr: 3.0e-
             grad_clip: 1.0, residual_bound_bw: 0.05, seed: 0,
             cone: elliptic, impratio: 2.0, solver_iterations: 20, ls_iterations: 20,
             balance_gain: 6.0, grip_torsion_m: 0.0, root_velocity_target: false,
+            contact_timeconst_s: 0.02,
             modules: {pcrnn: true, bsnn: true, lagbiopn: true, limn: true}}
 trial_family: {mass_kg: [5, 25], size_scale: [0.8, 1.2], start_jitter_m: 0.1,
                goal_jitter_m: 0.1, speed_m_s: [0.6, 1.0]}

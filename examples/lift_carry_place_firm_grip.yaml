@@ -7,7 +7,9 @@
 # the place and lay on its side); the root residual damped toward the draft's root velocity
 # rather than toward rest, with an 8 % BW bound. BENCHMARKS "The first nominal success
 # (session 8)"; `bench/diag_execution.py --spec THIS [--mjx]`. Each physics step costs ~3x the
-# default example's.
+# default example's. Since session 17 the contacts' time constant is 0.01 s (was MuJoCo's
+# 0.02 s), so the feet sink 0.2-0.5 cm into the floor instead of 0.5-1.1 (BENCHMARKS "Stiffer
+# contacts (session 17)").
 name: nominal lift-carry-place, elliptic cone + firm grip
 worker: {sex: male, percentile: 50}          # or {stature_m: 1.76, mass_kg: 86}
 object: {size_m: [0.30, 0.32, 0.30], mass_kg: 15.0, friction: 0.9}
@@ -21,7 +23,7 @@ task: {technique: squat, transport_speed_m_s: 0.8, frequency_per_min: 1.0,
 execution: {dt_s: 0.033333, substeps: 8, horizon: 300, iterations: 40, lr: 3.0e-4,
             grad_clip: 1.0, residual_bound_bw: 0.08, seed: 0,
             cone: elliptic, impratio: 2.0, solver_iterations: 20, ls_iterations: 20,
-            grip_torsion_m: 0.08, root_velocity_target: true,
+            grip_torsion_m: 0.08, root_velocity_target: true, contact_timeconst_s: 0.01,
             modules: {pcrnn: true, bsnn: true, lagbiopn: true, limn: true}}
 trial_family: {mass_kg: [5, 25], size_scale: [0.8, 1.2], start_jitter_m: 0.1,
                goal_jitter_m: 0.1, speed_m_s: [0.6, 1.0]}

@@ -85,6 +85,20 @@ def test_settings_recorded(sim_small):
     assert sim_small.mj_model.opt.iterations == 4
 
 
+@pytest.mark.parametrize(("timeconst", "want"), [(0.01, 0.01), (0.0, 2 * 0.033333 / 8)])
+def test_contact_timeconst_sets_every_pair_and_is_raised_to_two_timesteps(
+    small_spec_data, timeconst, want
+):
+    ex = {**small_spec_data["execution"], "contact_timeconst_s": timeconst}
+    data = {**small_spec_data, "execution": ex}
+    sim = build(parse_spec(data))
+    m = sim.mj_model
+    assert m.npair > 0
+    np.testing.assert_allclose(m.pair_solref[:, 0], want, rtol=1e-6)
+    np.testing.assert_allclose(m.pair_solref[:, 1], 1.0)
+    assert sim.settings["solref"][0] == pytest.approx(want)
+
+
 def test_bad_geometry_is_a_build_error(small_spec_data):
     data = {**small_spec_data, "scene": dict(small_spec_data["scene"])}
     data["scene"]["obstacles"] = [

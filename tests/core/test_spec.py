@@ -52,7 +52,7 @@ def test_execution_defaults_are_the_physics_that_executes_the_nominal() -> None:
     assert (ex.cone, ex.impratio) == ("elliptic", 2.0)
     assert (ex.solver_iterations, ex.ls_iterations) == (20, 20)
     assert (ex.grip_torsion_m, ex.root_velocity_target, ex.residual_bound_bw) == (0.08, True, 0.08)
-    assert ex.balance_gain == 0.0
+    assert ex.balance_gain == 0.0 and ex.contact_timeconst_s == 0.01
     firm = load_spec(ROOT / "examples" / "lift_carry_place_firm_grip.yaml").execution
     assert firm.model_dump(exclude={"horizon", "dt_s"}) == ex.model_dump(
         exclude={"horizon", "dt_s"}
@@ -60,6 +60,7 @@ def test_execution_defaults_are_the_physics_that_executes_the_nominal() -> None:
     pinned = parse_spec(nominal()).execution
     assert (pinned.cone, pinned.solver_iterations, pinned.grip_torsion_m) == ("pyramidal", 4, 0.0)
     assert (pinned.root_velocity_target, pinned.residual_bound_bw) == (False, 0.05)
+    assert pinned.contact_timeconst_s == 0.02
 
 
 def test_anthropometry_matches_3dsspp_table() -> None:
