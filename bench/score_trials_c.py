@@ -2,12 +2,12 @@
 
     .venv/bin/python bench/export_trials.py --out /tmp/trials
     .venv/bin/python bench/score_trials_c.py /tmp/trials/s0_i0.yaml [more specs ...]
-    .venv/bin/python bench/score_trials_c.py --pairs --timeconst 0.01 /tmp/trials/*.yaml
+    .venv/bin/python bench/score_trials_c.py --pairs --set impratio=4 /tmp/trials/*.yaml
 
 `--pairs` adds each contact pair's deepest penetration (cm) and its frame, deepest first;
-`--timeconst S` overrides execution.contact_timeconst_s (the contacts' solref time constant, still
-raised to 2 timesteps); the cached draft and feed-forward do not depend on it (the feed-forward
-is contact-free inverse dynamics).
+`--set KEY=VALUE` overrides an execution field of the contact physics (contact_timeconst_s,
+impratio, solver_iterations, ...; repeatable). The cached draft and feed-forward do not depend
+on those (the feed-forward is contact-free inverse dynamics), so the cache key leaves them out.
 
 Per spec, one JSON line. The law is bench/diag_execution.py's: the cached draft, its ID
 feed-forward and the PD law, no optimisation (core.execute.c_reference.rollout_c). The metrics
@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "bench"))
@@ -77,7 +78,7 @@ def pair_penetration(sim, out, top: int = 4) -> list:
     return sorted(rows, key=lambda r: -r[1])[:top]
 
 
-def score(path: Path, pairs: bool = False, timeconst: float | None = None) -> dict:
+def score(path: Path, pairs: bool = False, overrides: dict | None = None) -> dict:
     from diag_execution import _cached, id_feedforward, product_metrics
 
     from core.draft import make_draft
@@ -87,9 +88,10 @@ def score(path: Path, pairs: bool = False, timeconst: float | None = None) -> di
 
     t0 = time.perf_counter()
     spec = load_spec(path)
-    if timeconst is not None:
-        ex = spec.execution.model_copy(update={"contact_timeconst_s": timeconst})
-        spec = spec.model_copy(update={"execution": ex})
+    if overrides:
+        ex = spec.execution.model_dump()
+        ex.update(overrides)
+        spec = spec.model_copy(update={"execution": type(spec.execution).model_validate(ex)})
     sim = build(spec)
     key = _key(path)
     draft = _cached(Path(f"/tmp/exechoi_score_draft_{key}.pkl"), lambda: make_draft(sim))
@@ -115,10 +117,17 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("specs", nargs="+", type=Path)
     ap.add_argument("--pairs", action="store_true", help="per-pair deepest penetration")
-    ap.add_argument("--timeconst", type=float, help="execution.contact_timeconst_s (s)")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a contact-physics execution field (repeatable)",
+    )
     a = ap.parse_args()
+    overrides = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.set)}
     for path in a.specs:
-        print(json.dumps(score(path, a.pairs, a.timeconst)), flush=True)
+        print(json.dumps({**score(path, a.pairs, overrides), "set": overrides}), flush=True)
     return 0
 
 
