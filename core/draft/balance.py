@@ -91,8 +91,10 @@ def balance(sim, tl, correct, dt: float, until_s: float | None = None) -> tuple:
       correct: (root_shift (K, 3), root_free (K,)) or (None,) -> (qpos (K, nq), limb error (K,))
         (the drafter's per-frame limb correction; root_free: weight of the pelvis in it).
       until_s: shift only up to this time (default: the release).
-    Returns: (qpos, limb errors, diagnostics with the COM margin before and after)."""
+    Returns: (qpos, limb errors, diagnostics with the COM margin before and after, the
+    (root_shift, root_free) of the correction that gave qpos: (None, None) if none was needed)."""
     qpos, err = correct(None)
+    last = (None, None)
     t = np.asarray(tl_times(tl, len(qpos), dt))
     held = tl.palms_on > 0.5
     # the handling phases only (up to the release): the retreat's free arms would be dragged
@@ -113,6 +115,7 @@ def balance(sim, tl, correct, dt: float, until_s: float | None = None) -> tuple:
             break
         shift[:, :2] += GAIN * smooth(off, SMOOTH_S / dt)
         qpos, err = correct(shift, root_free)
+        last = (shift.copy(), root_free)
     com, sup = com_and_support(sim, qpos, tl.feet_on, held)
     after = np.linalg.norm(com_offsets(com, sup, tl.frame[:, 2], MARGIN_M), axis=1)
     inside = np.linalg.norm(com_offsets(com, sup, tl.frame[:, 2], 0.0), axis=1)
@@ -124,4 +127,4 @@ def balance(sim, tl, correct, dt: float, until_s: float | None = None) -> tuple:
         "com_outside_support_retreat_m": float(inside[~active].max(initial=0.0)),
         "pelvis_shift_max_m": float(np.linalg.norm(shift[:, :2], axis=1).max()),
     }
-    return qpos, err, diag
+    return qpos, err, diag, last

@@ -184,15 +184,10 @@ def _assemble(sim, t, tl, sp, goal, goal_quat) -> Draft:
     # balanced over the pick-up (reach, grasp, lift: where the executed humanoid fell); at the
     # platform a pelvis shift re-corrected the held arms with 2.4 rad/s elbow jumps
     until = sp.span("carry")[0] + BALANCE_PAST_PICKUP_S
-    calls = []
-
-    def correct(*a):
-        calls.append(a)
-        return _correct_all(sim, tl, *a)
-
-    qpos, track_err, bal = balance(sim, tl, correct, dt, until)
+    qpos, track_err, bal, (shift, free) = balance(
+        sim, tl, lambda *a: _correct_all(sim, tl, *a), dt, until
+    )
     z = lowered_pelvis_height(qpos[:, 2], t, sp.span("carry")[0])
-    shift, free = (*calls[-1], None)[:2]
     bal["pelvis_lowered_max_m"] = float((qpos[:, 2] - z).max())
     qpos, track_err = _correct_all(sim, tl, shift, free, z)
     qvel = _qvel(sim.mj_model, qpos, dt)
