@@ -315,6 +315,18 @@ class VariantSpec(_Strict):
     execution: ExecutionSpec = Field(default_factory=ExecutionSpec)
     trial_family: TrialFamily = Field(default_factory=TrialFamily)
 
+    @field_validator("name")
+    @classmethod
+    def _printable(cls, v: str) -> str:
+        # PostgreSQL text cannot hold NUL, and no planner means a control character in a name
+        bad = sorted({f"U+{ord(c):04X}" for c in v if ord(c) < 0x20 or ord(c) == 0x7F})
+        if bad:
+            allowed = "U+0000..U+001F, U+007F"
+            raise ValueError(
+                f"must not contain control characters ({allowed}; got {', '.join(bad)})"
+            )
+        return v
+
     def canonical_json(self) -> str:
         """Sorted, compact JSON of every field (defaults filled in)."""
         return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))

@@ -224,3 +224,18 @@ def test_cli_validate_bad_exit_2(tmp_path: Path) -> None:
 def test_cli_help() -> None:
     r = run_cli("--help")
     assert r.returncode == 0 and "validate" in r.stdout
+
+
+@pytest.mark.parametrize("name", ["\x00", "box\x00", "two\nlines", "tab\there", "del\x7f"])
+def test_control_characters_in_the_name_are_rejected_naming_the_field(name: str) -> None:
+    d = nominal()
+    d["name"] = name
+    (line,) = problems(d)
+    assert line.startswith("name: must not contain control characters"), line
+    assert f"U+{ord(next(c for c in name if ord(c) < 32 or ord(c) == 127)):04X}" in line
+
+
+def test_printable_unicode_names_are_kept() -> None:
+    d = nominal()
+    d["name"] = "Kiste 25 kg — Bühne Süd, 1.40 m"
+    assert parse_spec(d).name == d["name"]

@@ -106,6 +106,25 @@ def test_poisoned_job_bodies_are_4xx(served, small_spec_data: dict, data) -> Non
     _check_4xx(r, f"{'.'.join(map(str, path))} = {literal[:40]}")
 
 
+def test_a_nul_or_control_character_in_the_spec_name_is_422_naming_the_field(
+    served, small_spec_data
+):
+    # found by the fuzz test above (CI, session 17): "\u0000" in spec.name was accepted (202);
+    # PostgreSQL text cannot store NUL
+    client, _ = served
+    for literal in ('"\\u0000"', '"box\\u0000"', '"a\\nb"', '"\\u007f"'):
+        body = {"kind": "execute", "method": "draft-only", "spec": small_spec_data}
+        text = _with_literal(body, ("spec", "name"), literal)
+        r = client.post(
+            "/v1/jobs",
+            content=text.encode(),
+            headers={**auth(), "Content-Type": "application/json"},
+        )
+        _check_4xx(r, literal)
+        assert r.status_code == 422, (literal, r.status_code)
+        assert "name" in r.text and "control characters" in r.text, r.text[:300]
+
+
 GARBAGE = [*POISON, "", "{", "[]", "null", '"x"', '{"job_ids": [NaN]}',
            '{"job_ids": ["../../etc/passwd"]}', _deep(3000, "list")]  # fmt: skip
 
