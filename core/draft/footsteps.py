@@ -14,6 +14,13 @@ from core.draft.frames import point_to_world, rz
 from core.draft.profiles import minjerk, via_spline
 
 SWING_HEIGHT_M = 0.06
+# the swing foot's height over its swing share s: s^2 (1-s)^3, scaled to peak at 1 (at s = 0.4).
+# It lifts off faster and sets down softer than the symmetric 16 s^2 (1-s)^2: at s = 0.9 the foot
+# is 1.4 mm up instead of 7.8 and descends at 0.65 instead of 2.3 swing heights per swing. The
+# executed swing foot lags ~2 frames and 2 cm high, and had come down at 0.74 m/s (draft 0.06),
+# 0.54 cm into the floor (s0_i0, frame 198); with this profile the 8 eval trials' deepest floor
+# contact fell from 0.54 to 0.30 cm (BENCHMARKS "Stiffer contacts", the landing)
+LIFT_SHAPE = 1.0 / (0.4**2 * 0.6**3)
 SWING_SHARE = 0.7  # share of each step interval spent in single support (swing)
 SWAY_M = 0.02  # lateral pelvis shift toward the stance foot (mid-swing)
 # share of the swing over which the foot's horizontal minimum-jerk path completes (the rest is
@@ -154,7 +161,7 @@ def sample_walk(t: np.ndarray, t0: float, plan: StepPlan, foot_local: np.ndarray
         f = sw.foot
         feet[sel, f] = cur_pos[f] + (sw.pos - cur_pos[f]) * prog[:, None]
         fyaw[sel, f] = cur_yaw[f] + (sw.yaw - cur_yaw[f]) * prog
-        lift = np.where((s > 0) & (s < 1), 16.0 * s**2 * (1 - s) ** 2, 0.0)
+        lift = np.where((s > 0) & (s < 1), LIFT_SHAPE * s**2 * (1 - s) ** 3, 0.0)
         feet[:, f, 2] += SWING_HEIGHT_M * lift
         on[(s > 0) & (s < 1), f] = 0.0
         sign = 1.0 if f == 1 else -1.0  # stance on the left (+y) while the right foot swings

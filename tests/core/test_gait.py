@@ -48,3 +48,22 @@ def test_place_shares_give_the_long_reach_out_more_time():
     assert np.all(np.diff(s) > 0)
     if PLACE_TIME_EXPONENT > 0:
         assert s[1] - s[0] > s[2] - s[1]
+
+
+def test_the_swing_foot_sets_down_softly_and_still_clears_its_height():
+    # the executed swing foot lags the draft by ~2 frames; with the symmetric 16 s^2 (1-s)^2 lift
+    # it was still 7.8 mm up at 90 % of the swing and came down at 0.74 m/s (0.54 cm into the
+    # floor). The s^2 (1-s)^3 lift is <= 1.5 mm up over the swing's last 10 %
+    from core.draft.footsteps import SWING_HEIGHT_M, plan_steps, sample_walk
+
+    foot_local = np.array([[0.0, 0.1, 0.001], [0.0, -0.1, 0.001]])
+    plan = plan_steps(np.zeros(3), np.array([1.6, 0.0, 0.0]), foot_local, 0.8, STATURE_M)
+    t = np.arange(0.0, plan.duration_s + 0.2, 1e-3)
+    walk = sample_walk(t, 0.0, plan, foot_local, 0.0)
+    assert len(walk.steps) >= 2
+    for f, t_off, t_on, *_ in walk.steps:
+        z = walk.feet_pos[:, int(f), 2] - 0.001
+        swing = (t > t_off) & (t < t_on)
+        assert z[swing].max() == pytest.approx(SWING_HEIGHT_M, rel=0.01)
+        late = (t > t_on - 0.1 * (t_on - t_off)) & (t < t_on)
+        assert z[late].max() < 0.0015, z[late].max()
