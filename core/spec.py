@@ -321,9 +321,9 @@ class VariantSpec(_Strict):
         # PostgreSQL text cannot hold NUL, and no planner means a control character in a name
         bad = sorted({f"U+{ord(c):04X}" for c in v if ord(c) < 0x20 or ord(c) == 0x7F})
         if bad:
-            allowed = "U+0000..U+001F, U+007F"
+            forbidden = "U+0000..U+001F, U+007F"
             raise ValueError(
-                f"must not contain control characters ({allowed}; got {', '.join(bad)})"
+                f"must not contain control characters ({forbidden}; got {', '.join(bad)})"
             )
         return v
 

@@ -18,7 +18,7 @@ SWING_HEIGHT_M = 0.06
 # It lifts off faster and sets down softer than the symmetric 16 s^2 (1-s)^2: at s = 0.9 the foot
 # is 1.4 mm up instead of 7.8 and descends at 0.65 instead of 2.3 swing heights per swing. The
 # executed swing foot lags ~2 frames and 2 cm high, and had come down at 0.74 m/s (draft 0.06),
-# 0.54 cm into the floor (s0_i0, frame 198); with this profile the 8 eval trials' deepest floor
+# 0.54 cm into the floor (s0_i0, frame 198); with this profile the eval successes' deepest floor
 # contact fell from 0.54 to 0.30 cm (BENCHMARKS "Stiffer contacts", the landing)
 LIFT_SHAPE = 1.0 / (0.4**2 * 0.6**3)
 SWING_SHARE = 0.7  # share of each step interval spent in single support (swing)
