@@ -89,9 +89,7 @@ def score(path: Path, pairs: bool = False, overrides: dict | None = None) -> dic
     t0 = time.perf_counter()
     spec = load_spec(path)
     if overrides:
-        ex = spec.execution.model_dump()
-        ex.update(overrides)
-        spec = spec.model_copy(update={"execution": type(spec.execution).model_validate(ex)})
+        spec = spec.with_execution(**overrides)
     sim = build(spec)
     key = _key(path)
     draft = _cached(Path(f"/tmp/exechoi_score_draft_{key}.pkl"), lambda: make_draft(sim))
