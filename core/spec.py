@@ -238,22 +238,26 @@ class ExecutionSpec(_Strict):
         " and optimiser float32); float64 = needs a worker started with JAX_ENABLE_X64=1",
     )
     # The contact physics defaults are those of the first nominal success (session 8, BENCHMARKS
-    # "The first nominal success"): elliptic cone at impratio 2 with 20 / 20 iterations,
+    # "The first nominal success"): elliptic cone at impratio 2 with 8 Newton / 20 line-search
+    # iterations (20 / 20 until session 18: the Newton solve converges within 8 on the family,
+    # the line search does not within 12-15; BENCHMARKS "Solver iterations"),
     # palm torsion 0.08 m, the residual damped toward the draft's root velocity, an 8 % BW
     # bound. examples/lift_carry_place.yaml pins the earlier physics (pyramidal, 4 / 8, condim
     # 3, damping to rest, 5 % BW; it fails by object_drop at ~205), and so does every test shape.
-    solver_iterations: int = Field(20, ge=1, le=50, description="Newton iterations [-]")
+    solver_iterations: int = Field(8, ge=1, le=50, description="Newton iterations [-]")
     ls_iterations: int = Field(20, ge=1, le=50, description="line-search iterations [-]")
     # The friction cone. Pyramidal lets a squeezed box creep down between the palms under
     # MuJoCo's soft friction: on the nominal draft (MuJoCo C, ID feed-forward + PD) it sank
     # 6-20 cm below the draft over the carry and left the hands at frame 187. Elliptic kept it
     # within ~5 cm and in hand (BENCHMARKS "Grip creep and the friction cone"), but needs ~20
-    # Newton iterations at impratio 2: at 4-10 the solve diverges; impratio 1 ran at 10 but did
-    # not succeed. Its BPTT gradients need core.mjx_patches' third patch (MJX 3.17's elliptic
-    # line search overflowed float32 in the backward pass: 0 % finite). ~3x the cost per step.
+    # line-search iterations at impratio 2 (session 7 cut Newton and line search together: at
+    # 4-10 the solve diverged; session 18: the Newton count can be 8, the line search not 12-15);
+    # impratio 1 ran at 10 but did not succeed. Its BPTT gradients need core.mjx_patches' third
+    # patch (MJX 3.17's elliptic line search overflowed float32 in the backward pass: 0 %
+    # finite). ~3x the cost per step.
     cone: Literal["pyramidal", "elliptic"] = Field(
         "elliptic",
-        description="friction cone (elliptic needs solver_iterations ~20; pyramidal runs at 4)",
+        description="friction cone (elliptic needs ls_iterations ~20; pyramidal runs at 4 / 8)",
     )
     impratio: float = _f(1.0, 10.0, "-", 2.0, "frictional-to-normal impedance ratio")
     # Stance-leg balance (core.execute.balance): the feet in contact carry balance_gain × the

@@ -207,6 +207,18 @@ def test_the_firm_grip_nominal_succeeds_in_mujoco_c(nominal_path):
     reached, drop, out = execute(sim.mj_model)
     assert reached is not None, "no success"
     assert drop < cfg.fall_pelvis_drop_m, drop
+
+    # the spec's solver caps converge (session 18: 8 Newton / 20 line-search iterations): 50 of
+    # each give the same rollout within millimetres (measured 1.5 mm), while a line search cut to
+    # 12 loses the grip (measured 1.3 m off), so this comparison sees an unconverged solve
+    def capped(newton: int, line_search: int) -> np.ndarray:
+        m = copy.copy(sim.mj_model)
+        m.opt.iterations, m.opt.ls_iterations = newton, line_search
+        return execute(m)[2]["qpos"]
+
+    assert (sim.mj_model.opt.iterations, sim.mj_model.opt.ls_iterations) == (8, 20)
+    assert np.abs(capped(50, 50) - out["qpos"]).max() < 0.005
+    assert np.abs(capped(8, 12) - out["qpos"]).max() > 0.1
     res_bw = np.abs(out["tau"][:, 29:]).max(axis=1) / (sim.body_mass_kg * 9.81)
     assert res_bw.max() <= spec.execution.residual_bound_bw + 1e-9
     pivot = copy.copy(sim.mj_model)

@@ -50,7 +50,7 @@ def test_execution_defaults_are_the_physics_that_executes_the_nominal() -> None:
     d["execution"] = {"horizon": 300}
     ex = parse_spec(d).execution
     assert (ex.cone, ex.impratio) == ("elliptic", 2.0)
-    assert (ex.solver_iterations, ex.ls_iterations) == (20, 20)
+    assert (ex.solver_iterations, ex.ls_iterations) == (8, 20)
     assert (ex.grip_torsion_m, ex.root_velocity_target, ex.residual_bound_bw) == (0.08, True, 0.08)
     assert ex.balance_gain == 0.0 and ex.contact_timeconst_s == 0.01
     firm = load_spec(ROOT / "examples" / "lift_carry_place_firm_grip.yaml").execution
