@@ -98,6 +98,9 @@ class LocalExecutor:
     ) -> list[Any]:
         if not trials:
             return []
+        from core.runner import configure_jax  # as a Ray worker does: compile cache, precision
+
+        configure_jax()
         return [
             fn(spec, list(trials), settings, *extra, progress=progress, should_stop=should_stop)
         ]

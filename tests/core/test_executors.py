@@ -27,3 +27,27 @@ def test_ray_executor_cases_pass_in_their_own_process():
     assert r.returncode == 0, tail
     m = re.search(r"(\d+) passed", tail)
     assert m and int(m.group(1)) >= 5 and "skipped" not in tail and "error" not in tail, tail
+
+
+def test_the_local_executor_configures_jax_as_a_ray_worker_does(monkeypatch):
+    # `exechoi eval` and `exechoi sweep` run their batches here: the product's matmul precision
+    # (EXECHOI_MATMUL_PRECISION; "highest" off the CPU) and compile cache must hold as they do on
+    # a Ray worker (session 18: on a GPU the plain CLI ran at JAX's TF32 default)
+    import jax
+
+    from core.evaluate.executors import LocalExecutor
+
+    before = jax.config.jax_default_matmul_precision
+    monkeypatch.setenv("EXECHOI_MATMUL_PRECISION", "highest")
+    seen = []
+
+    def fn(spec, trials, settings, progress=None, should_stop=None):
+        seen.append(jax.config.jax_default_matmul_precision)
+        return len(trials)
+
+    try:
+        jax.config.update("jax_default_matmul_precision", None)
+        assert LocalExecutor().run_batches(fn, {}, [{"seed": 0, "index": 0}], {}) == [1]
+    finally:
+        jax.config.update("jax_default_matmul_precision", before)
+    assert seen == ["highest"]
