@@ -308,6 +308,10 @@ class TrialFamily(_Strict):
         return self
 
 
+# execution fields read only by Module B's optimiser (Alg. 2: R, the AdamW rate, the clip)
+OPTIMISER_FIELDS = ("iterations", "lr", "grad_clip")
+
+
 class VariantSpec(_Strict):
     """A manual-handling task variant, everything the simulator needs."""
 
@@ -338,6 +342,16 @@ class VariantSpec(_Strict):
     def content_hash(self) -> str:
         """Stable SHA-256 of the canonical JSON (used for caching and idempotency)."""
         return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+
+    def prior_hash(self) -> str:
+        """content_hash without the execution fields that steer only Module B's optimiser
+        (OPTIMISER_FIELDS): what the distilled prior (Eq. 8, fitted before the first BPTT step)
+        is versioned with, so an eval at another R or lr reuses it."""
+        data = self.model_dump(mode="json")
+        for name in OPTIMISER_FIELDS:
+            data["execution"].pop(name)
+        blob = json.dumps(data, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()
 
     def with_execution(self, **changes: Any) -> VariantSpec:
         """A copy with some execution settings replaced (validated)."""

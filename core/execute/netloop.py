@@ -230,7 +230,7 @@ def setup_nets(
     ctrl = build_controller(sim, lay, sa, spec.execution.seed)
     ctrl, info = with_distilled_prior(
         ctrl, sim, lay, da, teacher_tau_nm, cache_dir=cache_dir,
-        spec_hash=spec_hash or spec.content_hash(),
+        spec_hash=spec_hash or spec.prior_hash(),
     )  # fmt: skip
     params, frozen = eqx.partition(ctrl, trainable_filter(ctrl, Switches()))
     inputs = {
@@ -283,8 +283,9 @@ def with_distilled_prior(
     ctrl: Controller, sim: Any, lay: Layout, da: DraftArrays, teacher_tau_nm: Any, *,
     cache_dir: str | Path | None, spec_hash: str,
 ) -> tuple[Controller, dict[str, Any]]:  # fmt: skip
-    """ctrl with ψ fitted on the teacher (Eq. 8), loaded from the cache when the same spec,
-    teacher and hyperparameters were distilled before; the prior is frozen afterwards."""
+    """ctrl with ψ fitted on the teacher (Eq. 8), loaded from the cache when the same spec
+    (`spec_hash`: VariantSpec.prior_hash, blind to R, lr and the clip), teacher and
+    hyperparameters were distilled before; the prior is frozen afterwards."""
     c = ctrl.config
     dt_s = sim.spec.execution.dt_s
     arrays = teacher_arrays(lay, da, teacher_tau_nm, dt_s, load_ratio(sim))

@@ -195,6 +195,15 @@ def test_prior_is_distilled_once_cached_and_frozen(nw):
     a = nw["nets"]["exechoi"].inputs["frozen"].prior
     b = again.inputs["frozen"].prior
     assert again.prior_info["cached"]
+    # ... and for the same spec at another R / learning rate (VariantSpec.prior_hash)
+    from core.model import build
+
+    other = build(nw["sim"].spec.with_execution(iterations=7, lr=1e-3))
+    reused = setup_nets(
+        other, nw["lay"], nw["sa"], nw["da"], "exechoi",
+        teacher_tau_nm=nw["fns"].init_ff(nw["sa"], nw["da"])[1], cache_dir=nw["cache"],
+    )  # fmt: skip
+    assert reused.prior_info["cached"] and reused.prior_info["path"] == again.prior_info["path"]
     assert all(np.array_equal(x, y) for x, y in _leaves(eqx.filter(a, eqx.is_array),
                                                         eqx.filter(b, eqx.is_array)))  # fmt: skip
     # ψ (L and V nets) is never in the trainable partition: the optimiser cannot reach it

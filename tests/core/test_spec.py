@@ -82,6 +82,21 @@ def test_hash_is_stable_and_content_based() -> None:
     assert parse_spec(d2).content_hash() == a.content_hash()
 
 
+def test_the_prior_hash_ignores_only_the_optimisers_settings() -> None:
+    # the distilled prior is fitted before the first BPTT step: an eval at another R, rate or
+    # clip reuses it (session 18: the GPU re-distilled every prior for R = 1 after a CPU prep
+    # at R = 0); everything else that can change the teacher or the physics still keys it
+    a = parse_spec(nominal())
+    other = a.with_execution(iterations=3, lr=1e-3, grad_clip=5.0)
+    assert other.content_hash() != a.content_hash()
+    assert other.prior_hash() == a.prior_hash() != a.content_hash()
+    for change in ({"seed": 1}, {"dt_s": 1 / 60}, {"solver_iterations": 12}):
+        assert a.with_execution(**change).prior_hash() != a.prior_hash(), change
+    d = nominal()
+    d["object"]["mass_kg"] = 15.5
+    assert parse_spec(d).prior_hash() != a.prior_hash()
+
+
 def test_frozen() -> None:
     spec = parse_spec(nominal())
     with pytest.raises(ValidationError):
