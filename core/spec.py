@@ -308,6 +308,10 @@ class TrialFamily(_Strict):
         return self
 
 
+def _canonical(data: dict) -> str:
+    return json.dumps(data, sort_keys=True, separators=(",", ":"))
+
+
 # execution fields read only by Module B's optimiser (Alg. 2: R, the AdamW rate, the clip)
 OPTIMISER_FIELDS = ("iterations", "lr", "grad_clip")
 
@@ -337,7 +341,7 @@ class VariantSpec(_Strict):
 
     def canonical_json(self) -> str:
         """Sorted, compact JSON of every field (defaults filled in)."""
-        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        return _canonical(self.model_dump(mode="json"))
 
     def content_hash(self) -> str:
         """Stable SHA-256 of the canonical JSON (used for caching and idempotency)."""
@@ -350,8 +354,7 @@ class VariantSpec(_Strict):
         data = self.model_dump(mode="json")
         for name in OPTIMISER_FIELDS:
             data["execution"].pop(name)
-        blob = json.dumps(data, sort_keys=True, separators=(",", ":"))
-        return hashlib.sha256(blob.encode()).hexdigest()
+        return hashlib.sha256(_canonical(data).encode()).hexdigest()
 
     def with_execution(self, **changes: Any) -> VariantSpec:
         """A copy with some execution settings replaced (validated)."""
