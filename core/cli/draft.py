@@ -56,6 +56,7 @@ def draft(
         f"draft ok: {len(d.t_s) - 1} frames, stages {', '.join(d.stage_names)}; "
         f"foot skate {100 * diag['max_foot_skate_m_s']:.2f} cm/s, "
         f"palm gap {1000 * diag['max_palm_box_gap_m']:.1f} mm, "
+        f"palm slide in the box {100 * diag['max_palm_slide_in_box_m']:.1f} cm, "
         f"min clearance {1000 * diag['min_clearance_body_scene_m']:.1f} mm -> {out}"
     )
 

@@ -97,6 +97,24 @@ def palm_roll_in_box(sim, qpos: np.ndarray, k0: int) -> tuple[np.ndarray, np.nda
     return roll, tilt
 
 
+def palm_slide_in_box(sim, qpos: np.ndarray, k0: int) -> np.ndarray:
+    """(K, 2, 3) each palm site's position in the box frame minus its position there at frame
+    k0 (the grasp), (l_palm, r_palm). A rigid grip keeps it 0 through the hold; a palm that
+    misses its box-fixed target (an arm out of reach) slides over the face by what it misses."""
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    a = sim.object_qpos_adr
+    ids = [sim.site_ids[n] for n in ("l_palm", "r_palm")]
+    rel = np.empty((len(qpos), 2, 3))
+    box = np.empty(9)
+    for k, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mju_quat2Mat(box, q[a + 3 : a + 7])
+        rel[k] = (d.site_xpos[ids] - q[a : a + 3]) @ box.reshape(3, 3)
+    return rel - rel[k0]
+
+
 def diagnostics(sim, draft, tl) -> dict:
     """Boundary velocity jumps, foot skate while on, clearance, palm-box gap, goal error."""
     dt = float(draft.t_s[1] - draft.t_s[0])
@@ -137,5 +155,9 @@ def diagnostics(sim, draft, tl) -> dict:
     k0, k1 = draft.events["lift_onset"], draft.events["release"]
     roll, _ = palm_roll_in_box(sim, draft.qpos, k0)
     out["max_palm_roll_in_box_deg"] = float(np.abs(roll[k0:k1]).max())  # the held box stays put
+    slide = palm_slide_in_box(sim, draft.qpos, k0)[k0:k1]
+    out["max_palm_slide_in_box_m"] = float(np.linalg.norm(slide, axis=-1).max())
+    step = np.linalg.norm(np.diff(slide, axis=0), axis=-1) / dt
+    out["palm_slide_in_box_peak_m_s"] = float(step.max()) if len(step) else 0.0
     out.update(_clearance(sim, draft))
     return out

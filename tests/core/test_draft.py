@@ -39,6 +39,10 @@ PENETRATION_BOUND_M = 0.002
 PALM_ROLL_BOUND_DEG = 30.0
 PALM_TILT_BOUND_DEG = 15.0
 PALM_ROLL_BOUND_HIGH_DEG = 40.0
+# the palm sites' slide over the box through the hold: 3.4 cm on the nominal (session 20: the
+# balance pass's pelvis shift outreaches the straight arms at the grasp, and the palms slide down
+# the faces as the box rises; BENCHMARKS "Why the draft's palms slide down the box in the lift")
+PALM_SLIDE_BOUND_M = 0.05
 # a planted leg's knee acceleration (deg/s^2 between consecutive frames): 5,960 when the walk's
 # end snapped the knees straight, 2,232 with the drafter's lowered_pelvis_height
 PLANTED_KNEE_ACC_BOUND_DEG_S2 = 4000.0
@@ -313,6 +317,28 @@ def test_higher_platform_raises_hands(nominal, variant):
     z0 = _palm_height_at_placement(*nominal)
     z1 = _palm_height_at_placement(*variant)
     assert z1 - z0 > 0.3
+
+
+def test_palm_slide_in_box_is_the_sites_motion_in_the_box_frame(nominal):
+    import mujoco
+    from scipy.spatial.transform import Rotation
+
+    sim, d = nominal
+    k0, k1 = d.events["lift_onset"], d.events["release"]
+    m, data, a = sim.mj_model, mujoco.MjData(sim.mj_model), sim.object_qpos_adr
+    rel = []
+    for q in d.qpos[k0:k1]:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(m, data)
+        box = Rotation.from_quat(q[a + 3 : a + 7], scalar_first=True)
+        rel.append([box.inv().apply(data.site(n).xpos - q[a : a + 3]) for n in ("l_palm", "r_palm")])
+    rel = np.asarray(rel)
+    slide = np.linalg.norm(rel - rel[0], axis=-1)
+    assert d.diagnostics["max_palm_slide_in_box_m"] == pytest.approx(slide.max(), abs=1e-9)
+    dt = float(d.t_s[1] - d.t_s[0])
+    speed = np.linalg.norm(np.diff(rel, axis=0), axis=-1).max() / dt
+    assert d.diagnostics["palm_slide_in_box_peak_m_s"] == pytest.approx(speed, abs=1e-9)
+    assert 0.0 < slide.max() < PALM_SLIDE_BOUND_M
 
 
 def test_held_palms_stay_square_to_the_box(nominal, variant):
