@@ -331,7 +331,8 @@ def test_palm_slide_in_box_is_the_sites_motion_in_the_box_frame(nominal):
         data.qpos[:] = q
         mujoco.mj_kinematics(m, data)
         box = Rotation.from_quat(q[a + 3 : a + 7], scalar_first=True)
-        rel.append([box.inv().apply(data.site(n).xpos - q[a : a + 3]) for n in ("l_palm", "r_palm")])
+        sites = [data.site(n).xpos - q[a : a + 3] for n in ("l_palm", "r_palm")]
+        rel.append([box.inv().apply(p) for p in sites])
     rel = np.asarray(rel)
     slide = np.linalg.norm(rel - rel[0], axis=-1)
     assert d.diagnostics["max_palm_slide_in_box_m"] == pytest.approx(slide.max(), abs=1e-9)
