@@ -69,22 +69,31 @@ def _box_sdf(p: np.ndarray, c: np.ndarray, rot: np.ndarray, half: np.ndarray) ->
     return np.linalg.norm(np.maximum(q, 0), axis=-1) + np.minimum(q.max(-1), 0)
 
 
-def palm_roll_in_box(sim, qpos: np.ndarray, k0: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each palm's orientation relative to the box against its pose at frame k0 (the grasp):
-    roll (deg) of its finger axis about the grip axis (the box axis nearest the palm normal at
-    k0; the rotation the held box turns by in the hands) and the tilt (deg) of its normal off
-    that axis. Returns ((K, 2), (K, 2)) in (l_palm, r_palm) order."""
+def palms_in_box(sim, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The palm sites' poses in the box frame per frame: positions (K, 2, 3) and rotations
+    (K, 2, 3, 3), (l_palm, r_palm)."""
     m = sim.mj_model
     d = mujoco.MjData(m)
     a = sim.object_qpos_adr
     ids = [sim.site_ids[n] for n in ("l_palm", "r_palm")]
-    rel = np.empty((len(qpos), 2, 3, 3))  # palm frame in the box frame
+    pos, rot = np.empty((len(qpos), 2, 3)), np.empty((len(qpos), 2, 3, 3))
     box = np.empty(9)
     for k, q in enumerate(qpos):
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         mujoco.mju_quat2Mat(box, q[a + 3 : a + 7])
-        rel[k] = box.reshape(3, 3).T @ d.site_xmat[ids].reshape(2, 3, 3)
+        b = box.reshape(3, 3)
+        pos[k] = (d.site_xpos[ids] - q[a : a + 3]) @ b
+        rot[k] = b.T @ d.site_xmat[ids].reshape(2, 3, 3)
+    return pos, rot
+
+
+def palm_roll_in_box(sim, qpos: np.ndarray, k0: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each palm's orientation relative to the box against its pose at frame k0 (the grasp):
+    roll (deg) of its finger axis about the grip axis (the box axis nearest the palm normal at
+    k0; the rotation the held box turns by in the hands) and the tilt (deg) of its normal off
+    that axis. Returns ((K, 2), (K, 2)) in (l_palm, r_palm) order."""
+    rel = palms_in_box(sim, qpos)[1]  # palm frame in the box frame
     roll, tilt = np.empty((len(qpos), 2)), np.empty((len(qpos), 2))
     for p in range(2):
         ax = np.zeros(3)
@@ -101,17 +110,7 @@ def palm_slide_in_box(sim, qpos: np.ndarray, k0: int) -> np.ndarray:
     """(K, 2, 3) each palm site's position in the box frame minus its position there at frame
     k0 (the grasp), (l_palm, r_palm). A rigid grip keeps it 0 through the hold; a palm that
     misses its box-fixed target (an arm out of reach) slides over the face by what it misses."""
-    m = sim.mj_model
-    d = mujoco.MjData(m)
-    a = sim.object_qpos_adr
-    ids = [sim.site_ids[n] for n in ("l_palm", "r_palm")]
-    rel = np.empty((len(qpos), 2, 3))
-    box = np.empty(9)
-    for k, q in enumerate(qpos):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        mujoco.mju_quat2Mat(box, q[a + 3 : a + 7])
-        rel[k] = (d.site_xpos[ids] - q[a : a + 3]) @ box.reshape(3, 3)
+    rel = palms_in_box(sim, qpos)[0]
     return rel - rel[k0]
 
 
