@@ -93,8 +93,12 @@ def palm_roll_in_box(sim, qpos: np.ndarray, k0: int) -> tuple[np.ndarray, np.nda
     roll (deg) of its finger axis about the grip axis (the box axis nearest the palm normal at
     k0; the rotation the held box turns by in the hands) and the tilt (deg) of its normal off
     that axis. Returns ((K, 2), (K, 2)) in (l_palm, r_palm) order."""
-    rel = palms_in_box(sim, qpos)[1]  # palm frame in the box frame
-    roll, tilt = np.empty((len(qpos), 2)), np.empty((len(qpos), 2))
+    return _roll_tilt(palms_in_box(sim, qpos)[1], k0)
+
+
+def _roll_tilt(rel: np.ndarray, k0: int) -> tuple[np.ndarray, np.ndarray]:
+    """palm_roll_in_box from the palm frames in the box frame (K, 2, 3, 3)."""
+    roll, tilt = np.empty((len(rel), 2)), np.empty((len(rel), 2))
     for p in range(2):
         ax = np.zeros(3)
         i = int(np.argmax(np.abs(rel[k0, p, :, 2])))
@@ -104,14 +108,6 @@ def palm_roll_in_box(sim, qpos: np.ndarray, k0: int) -> tuple[np.ndarray, np.nda
         roll[:, p] = np.degrees(np.arctan2(np.cross(f0, f) @ ax, f @ f0))
         tilt[:, p] = np.degrees(np.arccos(np.clip(rel[:, p, :, 2] @ ax, -1.0, 1.0)))
     return roll, tilt
-
-
-def palm_slide_in_box(sim, qpos: np.ndarray, k0: int) -> np.ndarray:
-    """(K, 2, 3) each palm site's position in the box frame minus its position there at frame
-    k0 (the grasp), (l_palm, r_palm). A rigid grip keeps it 0 through the hold; a palm that
-    misses its box-fixed target (an arm out of reach) slides over the face by what it misses."""
-    rel = palms_in_box(sim, qpos)[0]
-    return rel - rel[k0]
 
 
 def diagnostics(sim, draft, tl) -> dict:
@@ -152,9 +148,12 @@ def diagnostics(sim, draft, tl) -> dict:
         ),
     }
     k0, k1 = draft.events["lift_onset"], draft.events["release"]
-    roll, _ = palm_roll_in_box(sim, draft.qpos, k0)
+    rel_pos, rel_rot = palms_in_box(sim, draft.qpos)
+    roll, _ = _roll_tilt(rel_rot, k0)
     out["max_palm_roll_in_box_deg"] = float(np.abs(roll[k0:k1]).max())  # the held box stays put
-    slide = palm_slide_in_box(sim, draft.qpos, k0)[k0:k1]
+    # the palm sites' slide over the held box since the grasp: 0 for a rigid grip; a palm that
+    # misses its box-fixed target (an arm out of reach) slides over the face by what it misses
+    slide = (rel_pos - rel_pos[k0])[k0:k1]
     out["max_palm_slide_in_box_m"] = float(np.linalg.norm(slide, axis=-1).max())
     step = np.linalg.norm(np.diff(slide, axis=0), axis=-1) / dt
     out["palm_slide_in_box_peak_m_s"] = float(step.max()) if len(step) else 0.0
