@@ -84,13 +84,15 @@ def smooth(x: np.ndarray, sigma_frames: float) -> np.ndarray:
     return np.stack([np.convolve(xp[:, j], k, mode="valid") for j in range(x.shape[1])], 1)
 
 
-def balance(sim, tl, correct, dt: float, until_s: float | None = None) -> tuple:
+def balance(sim, tl, correct, dt: float, until_s: float | None = None,
+            again_s: float | None = None) -> tuple:  # fmt: skip
     """Iterate pelvis shifts until the COM sits inside the shrunk support.
 
     Args:
       correct: (root_shift (K, 3), root_free (K,)) or (None,) -> (qpos (K, nq), limb error (K,))
         (the drafter's per-frame limb correction; root_free: weight of the pelvis in it).
       until_s: shift only up to this time (default: the release).
+      again_s: and again from this time on (the retreat once the freed hands are down).
     Returns: (qpos, limb errors, diagnostics with the COM margin before and after, the
     (root_shift, root_free) of the correction that gave qpos: (None, None) if none was needed)."""
     qpos, err = correct(None)
@@ -101,6 +103,12 @@ def balance(sim, tl, correct, dt: float, until_s: float | None = None) -> tuple:
     # through the platform by a pelvis shift
     end = tl.events_s["release"] if until_s is None else min(until_s, tl.events_s["release"])
     active = t <= end
+    # ... and the retreat once the hands are down: without it the stance ended with the COM
+    # 9.9 cm behind the sole sites (the pelvis sank back 16 cm after the release) and the
+    # executed worker rocked on its heels, which slid 7-8 cm/s (BENCHMARKS "The draft's grip is
+    # rigid", session 21); from the withdraw keyframe on, an elbow passed its limit by 5.9 deg
+    if again_s is not None:
+        active |= t >= again_s
     # outside the balanced window the correction may move the pelvis as without the pass (held
     # everywhere, the planted feet skated 1.8 cm/s in the carry); blended over SMOOTH_S
     root_free = 1.0 - smooth(active[:, None].astype(float), SMOOTH_S / dt)[:, 0]
@@ -124,6 +132,7 @@ def balance(sim, tl, correct, dt: float, until_s: float | None = None) -> tuple:
         "com_outside_margin_before_m": before if before is not None else float(after[active].max()),
         "com_outside_margin_after_m": float(after[active].max()),
         "com_outside_support_after_m": float(inside[active].max()),
+        # outside the balanced windows (the walk, the release and the withdraw)
         "com_outside_support_retreat_m": float(inside[~active].max(initial=0.0)),
         "pelvis_shift_max_m": float(np.linalg.norm(shift[:, :2], axis=1).max()),
     }

@@ -20,7 +20,7 @@ from core.draft.profiles import minjerk
 from core.draft.schedule import phase_gates, relative_transforms
 from core.draft.solve_keys import solve_keyframes, world_qpos
 from core.draft.stages import STAGES, HorizonTooShort, plan_stages
-from core.draft.timeline import build_timeline
+from core.draft.timeline import RETREAT_SHARES, box_shift, build_timeline, hold_where_grasped
 from core.draft.track import ROOT_W, ROOT_Z_SHARE, correct_frame, limb_table
 from core.draft.types import Draft
 
@@ -184,19 +184,26 @@ def _assemble(sim, t, tl, sp, goal, goal_quat) -> Draft:
     # balanced over the pick-up (reach, grasp, lift: where the executed humanoid fell); at the
     # platform a pelvis shift re-corrected the held arms with 2.4 rad/s elbow jumps
     until = sp.span("carry")[0] + BALANCE_PAST_PICKUP_S
+    r0, r1 = sp.span("retreat")
+    again = r0 + RETREAT_SHARES[1] * (r1 - r0)  # ... and again once the hands are lowered
     qpos, track_err, bal, (shift, free) = balance(
-        sim, tl, lambda *a: _correct_all(sim, tl, *a), dt, until
+        sim, tl, lambda *a: _correct_all(sim, tl, *a), dt, until, again
     )
     z = lowered_pelvis_height(qpos[:, 2], t, sp.span("carry")[0])
     bal["pelvis_lowered_max_m"] = float((qpos[:, 2] - z).max())
-    qpos, track_err = _correct_all(sim, tl, shift, free, z)
-    qvel = _qvel(sim.mj_model, qpos, dt)
     events = {k: int(np.ceil(v / dt - 1e-9)) for k, v in tl.events_s.items()}
+    k0 = events["lift_onset"]
+    onset_palms = _keypoint_frames(sim, qpos[k0 : k0 + 1])[0][0, 2:4]
+    tl, miss, share = hold_where_grasped(tl, t, sp, onset_palms, k0)
+    bal["grip_hold_miss_m"] = np.round(miss, 4).tolist()
+    qpos, track_err = _correct_all(sim, tl, shift, free, z)
+    site_pos, site_mat = _keypoint_frames(sim, qpos)  # the box does not move the keypoints
+    a = sim.object_qpos_adr
+    qpos[:, a : a + 3] += box_shift(tl, t, sp, site_pos[:, 2:4], miss, share)
+    qvel = _qvel(sim.mj_model, qpos, dt)
     frames = np.arange(len(t))
     palms_on = ((frames >= events["lift_onset"]) & (frames < events["release"])).astype(float)
     contacts = np.concatenate([tl.feet_on, np.repeat(palms_on[:, None], 2, 1)], 1)
-    site_pos, site_mat = _keypoint_frames(sim, qpos)
-    a = sim.object_qpos_adr
     rel_pos, rel_quat = relative_transforms(site_pos, site_mat, qpos[:, a : a + 3],
                                             qpos[:, a + 3 : a + 7])  # fmt: skip
     track = {"limb_track_err_max_m": float(track_err.max()),

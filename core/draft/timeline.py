@@ -3,6 +3,7 @@ across boundaries, and the task-space schedule (feet, box, palms) sampled at the
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -209,3 +210,53 @@ def build_timeline(t, sp: StagePlan, keys, grasp, tp: TaskPlan, steps: StepPlan,
         -walk.offset[:, 2],
         grasp.get("hold_roll_share"),
     )
+
+
+def hold_where_grasped(tl: Timeline, t: np.ndarray, sp: StagePlan, palm_site: np.ndarray,
+                       k0: int) -> tuple[Timeline, np.ndarray, np.ndarray]:  # fmt: skip
+    """Where the corrected palms closed on the faces at the lift onset (frame k0), the draft
+    holds the box: (timeline, miss (2, 3) in the box frame, share (K,)).
+
+    The balance pass puts the COM over the soles by shifting the pelvis back, and the straight
+    arms then miss their grasp targets: the palms close 2.4-4.1 cm above the faces' centre.
+    The draft used to slide them down the faces to the centre through the lift (9-16 cm/s)
+    while the executed grip held, so the executed box rode that much under the draft's, landed
+    early on the platform and the palms slid down it (BENCHMARKS "The draft's grip is rigid",
+    session 21). Now the palms keep the miss along the faces (not the squeeze into them): the
+    box rides that much lower in their grip (box_shift) to the place, where the palm targets
+    take the miss on (share 0 -> 1 over the place's travel), so the box lands on its goal with
+    the palms where they closed. (Taking it on in the walk's raise instead put the palms 3 cm
+    higher on the carried box, the straight arms pulled the pelvis 2 cm back and the knees
+    locked at the walk's end: a fall and a timeout in 4 trials.)"""
+    rot0 = quat_rot(tl.box_quat[k0])
+    miss = (rot0.T @ (palm_site - tl.palm_pos[k0]).T).T  # (2, 3) box frame
+    normal = np.einsum("ij,pj->pi", rot0.T, tl.palm_rot[k0, :, :, 2])
+    miss = miss - np.sum(miss * normal, axis=1, keepdims=True) * normal
+    p0, _ = sp.span("place")
+    p1 = tl.events_s["placement"] - PALM_RAMP_S
+    share = minjerk((t - p0) / max(p1 - p0, 1e-6))
+    frames = np.arange(len(t))
+    end = int(np.argmax(tl.palm_free)) if tl.palm_free.any() else len(t)  # the release ends
+    fade = 1.0 - minjerk((frames - end) / (PALM_RAMP_S / float(t[1] - t[0])))
+    box_rot = np.array([quat_rot(q) for q in tl.box_quat])
+    on = share * fade  # after the release the palms' free path eases the miss out
+    shift = np.einsum("kij,pj->kpi", box_rot[np.minimum(frames, end)], miss) * on[:, None, None]
+    return dataclasses.replace(tl, palm_pos=tl.palm_pos + shift), miss, share
+
+
+def box_shift(tl: Timeline, t: np.ndarray, sp: StagePlan, palm_site: np.ndarray,
+              miss: np.ndarray, share: np.ndarray) -> np.ndarray:  # fmt: skip
+    """(K, 3) shift of the held box from its planned path that keeps it rigid in the corrected
+    palms' grip (hold_where_grasped): the palms' mean miss of their targets, less the onset miss
+    the targets have not yet taken on. Zero at the lift onset; eased out over PALM_RAMP_S before
+    the placement (the box lands on the goal); never below its rest height (frame 0) in
+    the lift."""
+    t_on, t_place = tl.events_s["lift_onset"], tl.events_s["placement"]
+    w = (t >= t_on) * (1.0 - minjerk((t - (t_place - PALM_RAMP_S)) / PALM_RAMP_S))
+    box_rot = np.array([quat_rot(q) for q in tl.box_quat])
+    onset = np.einsum("kij,j->ki", box_rot, miss.mean(0)) * (1.0 - share)[:, None]
+    out = w[:, None] * (np.mean(palm_site - tl.palm_pos, axis=1) - onset)
+    g0, g1 = sp.span("grasp_lift")
+    lift = (t >= g0) & (t <= g1)
+    out[lift, 2] = np.maximum(out[lift, 2], tl.box_pos[0, 2] - tl.box_pos[lift, 2])
+    return out

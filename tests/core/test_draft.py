@@ -39,10 +39,11 @@ PENETRATION_BOUND_M = 0.002
 PALM_ROLL_BOUND_DEG = 30.0
 PALM_TILT_BOUND_DEG = 15.0
 PALM_ROLL_BOUND_HIGH_DEG = 40.0
-# the palm sites' slide over the box through the hold: 3.4 cm on the nominal (session 20: the
-# balance pass's pelvis shift outreaches the straight arms at the grasp, and the palms slide down
-# the faces as the box rises; BENCHMARKS "Why the draft's palms slide down the box in the lift")
-PALM_SLIDE_BOUND_M = 0.05
+# the palm sites' slide over the box through the hold: 3.4 cm on the nominal in session 20 (the
+# balance pass's pelvis shift outreaches the straight arms at the grasp, and the palms slid down
+# the faces as the box rose; BENCHMARKS "Why the draft's palms slide down the box in the lift");
+# 0.37 cm since the draft holds the box where the palms closed (timeline.hold_where_grasped)
+PALM_SLIDE_BOUND_M = 0.01
 # a planted leg's knee acceleration (deg/s^2 between consecutive frames): 5,960 when the walk's
 # end snapped the knees straight, 2,232 with the drafter's lowered_pelvis_height
 PLANTED_KNEE_ACC_BOUND_DEG_S2 = 4000.0
@@ -172,6 +173,18 @@ def test_the_retreat_keeps_the_com_over_the_feet(nominal):
     sim, d = nominal
     assert d.diagnostics["balance"]["com_outside_support_retreat_m"] < 0.03
     assert d.diagnostics["keyframes"]["withdraw"]["com_off_m"] < 0.05
+    # once the hands are down the balance pass runs again: the final stance keeps the COM over
+    # the middle of the soles. Without it the COM ended 4.1 cm in front of the heel spheres'
+    # centres on the nominal (2.0 cm on the 10.4 kg eval trial, where the executed worker rocked
+    # on its heels and they slid 7-8 cm/s); with it 6.1 (5.5)
+    from core.draft.balance import com_and_support
+
+    com, sup = com_and_support(sim, d.qpos[-1:], d.contacts[-1:, :2], np.zeros(1, bool))
+    r = np.zeros(9)
+    mujoco.mju_quat2Mat(r, d.qpos[-1, 3:7])  # the pelvis's heading: the stance's
+    ahead = np.array([r[0], r[3]])
+    assert len(sup[0]) == 8  # both feet planted
+    assert float(com[0, :2] @ ahead - (sup[0][:, :2] @ ahead).min()) > 0.05
     # and the withdrawing palms keep clear of the placed box (an edge swept 3 mm into it)
     m = sim.mj_model
     data = mujoco.MjData(m)
@@ -340,6 +353,21 @@ def test_palm_slide_in_box_is_the_sites_motion_in_the_box_frame(nominal):
     speed = np.linalg.norm(np.diff(rel, axis=0), axis=-1).max() / dt
     assert d.diagnostics["palm_slide_in_box_peak_m_s"] == pytest.approx(speed, abs=1e-9)
     assert 0.0 < slide.max() < PALM_SLIDE_BOUND_M
+
+
+def test_the_box_leaves_the_pickup_where_the_palms_closed_on_it(nominal):
+    """The palms close 3 cm above the faces' centre (the straight arms' reach), and the draft
+    keeps them there: the box does not jump at the lift onset, it rides that much lower in the
+    grip to the place, where the palm targets take the miss on, and lands on its goal."""
+    sim, d = nominal
+    a, k0 = sim.object_qpos_adr, d.events["lift_onset"]
+    miss = np.asarray(d.diagnostics["balance"]["grip_hold_miss_m"])
+    assert miss.shape == (2, 3) and 0.01 < miss[:, 2].min() < 0.06
+    box = d.qpos[:, a : a + 3]
+    assert np.linalg.norm(box[k0] - box[k0 - 1]) < 1e-3
+    assert box[k0:, 2].min() >= box[0, 2] - 1e-9  # never into the pick-up
+    k = d.events["placement"]
+    assert np.linalg.norm(box[k] - d.goal_pos) < 1e-3
 
 
 def test_held_palms_stay_square_to_the_box(nominal, variant):
