@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import jax
+import mujoco
 import numpy as np
 
 START_BEFORE = 2  # frames before both palms are scheduled on the box (it still rests on the
@@ -44,7 +45,15 @@ def main(horizon: int, eps: float) -> dict:
     from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
     from core.execute.losses import default_weights
 
-    sim = dataclasses.replace(sim, mjx_model=_put_model(sim.mj_model))
+    # no solver warm start here: MJX picks the warm start or the smooth acceleration by comparing
+    # their costs (mjx solver.solve), and where the two are equal to rounding the choice flips
+    # with a 1e-6 change of τ̄, moving J between two pieces 1.084e-4 apart (measured
+    # 2026-12-24 on l_hip_flex, k = 1: J at τ̄ + s ε, s = -3..3, alternated between them, AD
+    # -6.92e-4 on one and -6.60e-4 on the other, whatever the solver tolerance). Without it J
+    # is smooth there: J(τ̄ + s ε) - J(τ̄) = -4.802e-4 s ε for every s, AD -4.8017e-4.
+    m = sim.mj_model
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_WARMSTART)
+    sim = dataclasses.replace(sim, mjx_model=_put_model(m))
     on = np.flatnonzero(draft.contacts[:, 2:].min(axis=1) > 0.5)
     d = dataclasses.replace(slice_draft(draft, int(on[0]) - START_BEFORE, horizon), events={})
     ds = stand_data(sim)

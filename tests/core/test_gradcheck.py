@@ -23,6 +23,11 @@ Hence float64, ε = 1e-6, tolerance 1 % per entry or 1e-3 of the largest checked
   −0.00082195 AD; r_shoulder_flex −0.00041456 forward vs −0.00041457), and the three other
   entries agree centrally to 2e-7. Hence entries whose one-sided FDs disagree are checked
   against the far side's, and at least three smooth entries that move J must agree centrally.
+- 2026-12-24, the draft of fab89a6 (the box held where the palms closed): τ̄ itself sat on a
+  piece of its own, J one ε either side on the other (fd_fwd -108.4, fd_bwd +108.4 on
+  l_hip_flex): the 1.084e-4 jump is MJX's solver warm-start choice (warm start or smooth
+  acceleration, whichever costs less), which flips where the two costs are equal to rounding.
+  The case now runs without the warm start (gradcheck_case.py): J is linear in ε there.
 """
 
 from __future__ import annotations
