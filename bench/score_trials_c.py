@@ -5,6 +5,11 @@
     .venv/bin/python bench/score_trials_c.py --pairs --set impratio=4 /tmp/trials/*.yaml
 
 `--pairs` adds each contact pair's deepest penetration (cm) and its frame, deepest first;
+`--jitter SEED` adds Gaussian noise of `--jitter-nm` (N m, default JITTER_NM) to every hinge's
+feed-forward torque at every frame, per seed:
+a replica of the same law, for the run-to-run spread of these figures (the C rollout through
+contacts is chaotic: sub-millimetre draft changes moved a slip peak by 5 cm/s, BENCHMARKS
+"The C reference's noise floor", session 22); the JSON line then carries `jitter`.
 `--set KEY=VALUE` overrides an execution field of the contact physics (contact_timeconst_s,
 impratio, solver_iterations, ...; repeatable). The cached draft and feed-forward do not depend
 on those (the feed-forward is contact-free inverse dynamics), so the cache key leaves them out.
@@ -32,6 +37,7 @@ import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+JITTER_NM = 1e-3  # --jitter: std of the noise on each hinge's feed-forward torque
 sys.path.insert(0, str(ROOT / "bench"))
 
 
@@ -78,7 +84,8 @@ def pair_penetration(sim, out, top: int = 4) -> list:
     return sorted(rows, key=lambda r: -r[1])[:top]
 
 
-def score(path: Path, pairs: bool = False, overrides: dict | None = None) -> dict:
+def score(path: Path, pairs: bool = False, overrides: dict | None = None,
+          jitter: int | None = None, jitter_nm: float = JITTER_NM) -> dict:  # fmt: skip
     from diag_execution import _cached, id_feedforward, product_metrics
 
     from core.draft import make_draft
@@ -96,6 +103,8 @@ def score(path: Path, pairs: bool = False, overrides: dict | None = None) -> dic
     hinge, root = _cached(Path(f"/tmp/exechoi_score_ff_{key}.pkl"),
                           lambda: id_feedforward(sim, draft))  # fmt: skip
     tl, rl = np.asarray(sim.torque_limit), np.asarray(sim.residual_limit)
+    if jitter is not None:
+        hinge = hinge + np.random.default_rng(jitter).normal(0.0, jitter_nm, np.shape(hinge))
     tau_ff = np.concatenate([np.clip(hinge, -tl, tl), np.clip(root, -rl, rl)], axis=1)
     out = rollout_c(sim.mj_model, Gains.from_sim(sim), np.asarray(sim.hinge_qpos_adr),
                     np.asarray(draft.qpos, float), np.asarray(draft.qvel[0], float), tau_ff,
@@ -122,10 +131,14 @@ def main() -> int:
         metavar="KEY=VALUE",
         help="override a contact-physics execution field (repeatable)",
     )
+    ap.add_argument("--jitter", type=int, metavar="SEED", help="feed-forward noise replica")
+    ap.add_argument("--jitter-nm", type=float, default=JITTER_NM, help="its std (N m)")
     a = ap.parse_args()
     overrides = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.set)}
     for path in a.specs:
-        print(json.dumps({**score(path, a.pairs, overrides), "set": overrides}), flush=True)
+        res = score(path, a.pairs, overrides, a.jitter, a.jitter_nm)
+        print(json.dumps({**res, "set": overrides, "jitter": a.jitter, "jitter_nm": a.jitter_nm}),
+              flush=True)  # fmt: skip
     return 0
 
 
