@@ -9,6 +9,8 @@ Order (documented rule): executable variants first, then lexicographically by
   4. job_id, so the order is deterministic.
 Variants that failed execution come last, in job_id order, labelled "not executable" — their
 ergonomic numbers (if any) describe a motion that did not happen and never make them "safe".
+Where the draft's required torques exceed a joint's 50th-percentile strength
+(`ergo/required_strength_demand_peak` >= 1), the reason says which joint and by how much.
 """
 
 from __future__ import annotations
@@ -46,13 +48,29 @@ def _reason(v: dict) -> str:
                  else "REBA missing")  # fmt: skip
     parts.append(f"L4/L5 {comp:.0f} N ({e.get('ergo/l4l5_band', '?')})" if comp is not None
                  else "L4/L5 missing")  # fmt: skip
+    if beyond := _beyond_strength(e):
+        parts.append(beyond)
     return "executable; " + "; ".join(parts)
+
+
+def _beyond_strength(ergo: dict) -> str:
+    """'the drafted motion needs 1.54 x the l_shoulder_abd's strength (2 % capable)' when the
+    draft's required demand (ergo/required_strength_*) exceeds the 50th-percentile strength."""
+    peak = ergo.get("ergo/required_strength_demand_peak")
+    if not isinstance(peak, (int, float)) or not math.isfinite(peak) or peak < 1.0:
+        return ""
+    pct = ergo.get("ergo/required_strength_pct_capable_min")
+    pct_s = f" ({pct:.0f} % of workers capable)" if isinstance(pct, (int, float)) else ""
+    joint = ergo.get("ergo/required_strength_worst_joint", "?")
+    return f"the drafted motion needs {peak:.2f} x the {joint}'s strength{pct_s}"
 
 
 def _fail_reason(v: dict) -> str:
     phys = v.get("phys") or {}
     why = phys.get("phys/failure_class") or phys.get("phys/failure") or "execution failed"
-    return f"not executable ({why}): not ranked on ergonomics"
+    out = f"not executable ({why}): not ranked on ergonomics"
+    beyond = _beyond_strength(v.get("ergo") or {})
+    return f"{out}; {beyond}" if beyond else out
 
 
 def rank_variants(variants: list[dict[str, Any]]) -> list[dict[str, Any]]:

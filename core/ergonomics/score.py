@@ -135,6 +135,16 @@ def evaluate_rollout(spec, facts: SimFacts, arrays: dict, events: dict[str, int]
     out |= _peak("rula", ru.final, facts.dt_s, rula.action_level)
     load_scores, load_series = _load_scores(facts, tau, hinge, root_q, np.where(hold, load_kg, 0.0))
     out |= load_scores
+    if arrays.get("required_tau") is not None:
+        req = np.asarray(arrays["required_tau"], float)[:, : len(facts.hinge_names)]
+        if np.isfinite(req).all():
+            req_scores, req_series = strength.required_summary(
+                req, facts.torque_limit, facts.hinge_names, facts.dt_s
+            )
+            out |= req_scores
+            load_series |= req_series
+        else:
+            out["ergo/required_strength_source"] = "not scored: non-finite required_tau"
     series = {
         "t_s": np.arange(n) * facts.dt_s,
         "reba": rb.final,

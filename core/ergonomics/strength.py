@@ -32,20 +32,41 @@ def pct_capable(ratio: np.ndarray, cv: float = STRENGTH_CV) -> np.ndarray:
     return 100.0 * (1.0 - ndtr((np.asarray(ratio, float) - 1.0) / cv))
 
 
-def summarise(ratio: np.ndarray, hinge_names, dt_s: float) -> tuple[dict, dict]:
-    """Scores (worst frame, joint, % capable) and per-frame series (min % capable, max ratio)."""
+def summarise(
+    ratio: np.ndarray, hinge_names, dt_s: float, prefix: str = "strength"
+) -> tuple[dict, dict]:
+    """Scores (worst frame, joint, % capable) and per-frame series (min % capable, max ratio),
+    keyed `ergo/{prefix}_...` and `{prefix}_...`."""
     pct = pct_capable(ratio)
     per_frame_min = pct.min(axis=1)
     k = int(np.argmin(per_frame_min))
     j = int(np.argmin(pct[k]))
+    peak = ratio.max(axis=1)
     scores = {
-        "ergo/strength_pct_capable_min": float(per_frame_min[k]),
-        "ergo/strength_worst_frame": k,
-        "ergo/strength_worst_t_s": k * dt_s,
-        "ergo/strength_worst_joint": str(hinge_names[j]),
-        "ergo/strength_demand_peak": float(ratio.max()),
-        "ergo/strength_saturated_frames": int((ratio.max(axis=1) >= SATURATED_RATIO).sum()),
-        "ergo/strength_cv": STRENGTH_CV,
+        f"ergo/{prefix}_pct_capable_min": float(per_frame_min[k]),
+        f"ergo/{prefix}_worst_frame": k,
+        f"ergo/{prefix}_worst_t_s": k * dt_s,
+        f"ergo/{prefix}_worst_joint": str(hinge_names[j]),
+        f"ergo/{prefix}_demand_peak": float(ratio.max()),
+        f"ergo/{prefix}_saturated_frames": int((peak >= SATURATED_RATIO).sum()),
+        f"ergo/{prefix}_cv": STRENGTH_CV,
     }
-    series = {"strength_pct_capable": per_frame_min, "strength_demand_max": ratio.max(axis=1)}
+    series = {f"{prefix}_pct_capable": per_frame_min, f"{prefix}_demand_max": peak}
+    return scores, series
+
+
+def required_summary(tau_nm: np.ndarray, torque_limit_nm: np.ndarray, hinge_names,
+                     dt_s: float) -> tuple[dict, dict]:  # fmt: skip
+    """What the drafted motion asks of each joint before the motors clip it: `tau_nm` (H, 29)
+    the draft's inverse-dynamics hinge torques (core.execute.init_ff). The executed demand reads
+    at most 1 (50 % capable) where a motor saturates; this one says by how much the task would
+    exceed the strength: `ergo/required_strength_*`, with `..._saturated_frames` the frames
+    where some joint needs at least its strength and `..._over_joints` those joints with their
+    frame counts, most first ("l_shoulder_abd 184, r_shoulder_abd 184"; "" when none)."""
+    ratio = demand_ratio(tau_nm, torque_limit_nm)
+    scores, series = summarise(ratio, hinge_names, dt_s, prefix="required_strength")
+    over = (ratio >= SATURATED_RATIO).sum(axis=0)
+    order = sorted((-int(c), str(n)) for n, c in zip(hinge_names, over, strict=True) if c > 0)
+    scores["ergo/required_strength_over_joints"] = ", ".join(f"{n} {-c}" for c, n in order)
+    scores["ergo/required_strength_source"] = "inverse dynamics of the draft, unclipped"
     return scores, series

@@ -157,6 +157,8 @@ def execute(
     facts = rollout_facts(sim, lay, draft, frames, tau=tau, power_pos_w=power)
     metrics, events = compute_metrics(facts)
     arrays = {**result_arrays(lay, frames, tau), **events}
+    # what the drafted motion asks of the joints before the motors clip it (ergo/required_*)
+    arrays["required_tau"] = np.asarray(fns.init_ff(sa, da)[1])
     ergo = _ergonomics(spec, sim, arrays, facts.events)
     timings["metrics_s"] = time.perf_counter() - t
     uses_nets = method in NET_METHODS

@@ -132,6 +132,37 @@ def test_strength_pct_capable(spec, facts, arrays):
     assert strength.pct_capable(np.array([1.0, 1.5])) == pytest.approx([50.0, 2.275], abs=1e-3)
 
 
+def test_required_strength_beyond_the_motors(spec, facts, arrays):
+    """required_tau is what the draft asks before the motors clip: it may exceed the strength."""
+    assert not any(k.startswith("ergo/required_strength") for k in score_rollout(
+        spec, facts, arrays, EVENTS))  # fmt: skip
+    req = np.zeros((N - 1, 29))
+    req[:, IDX["lumbar_flex"]] = 100.0
+    req[3:6, IDX["l_shoulder_abd"]] = -300.0  # 1.5 x its 200 N·m on steps 3, 4, 5
+    req[6:, IDX["r_shoulder_abd"]] = 210.0  # 1.05 x on steps 6-9
+    rep = evaluate_rollout(spec, facts, {**arrays, "required_tau": req}, EVENTS)
+    s = rep.scores
+    assert s["ergo/required_strength_demand_peak"] == pytest.approx(1.5)
+    assert s["ergo/required_strength_worst_joint"] == "l_shoulder_abd"
+    assert s["ergo/required_strength_worst_frame"] == 3
+    assert s["ergo/required_strength_worst_t_s"] == pytest.approx(3 * DT)
+    # Phi(-2) of the population is strong enough for 1.5 x the 50th-percentile strength
+    assert s["ergo/required_strength_pct_capable_min"] == pytest.approx(2.275, abs=1e-3)
+    assert s["ergo/required_strength_saturated_frames"] == 7
+    assert s["ergo/required_strength_over_joints"] == "r_shoulder_abd 4, l_shoulder_abd 3"
+    assert rep.series["required_strength_demand_max"] == pytest.approx(
+        [0.5] * 3 + [1.5] * 3 + [1.05] * 4)  # fmt: skip
+    # the executed demand (tau) is scored as before, beside it
+    assert s["ergo/strength_worst_joint"] == "lumbar_flex"
+    assert s["ergo/strength_demand_peak"] == pytest.approx(0.75)
+    json.dumps(s, allow_nan=False)
+    bad = req.copy()
+    bad[2, 0] = np.nan
+    s = score_rollout(spec, facts, {**arrays, "required_tau": bad}, EVENTS)
+    assert s["ergo/required_strength_source"].startswith("not scored")
+    assert "ergo/required_strength_demand_peak" not in s
+
+
 def test_ranking_puts_non_executable_last():
     def v(job, ok, li, reba, comp, status="within the equation's range"):
         e = {"ergo/niosh_li": li, "ergo/niosh_status": status, "ergo/reba_peak": reba,
@@ -151,6 +182,17 @@ def test_ranking_puts_non_executable_last():
     with pytest.raises(ValueError, match="executable"):
         rank_variants([{"job_id": "x"}])
     assert math.isclose(ranked[1]["niosh_li"], 0.80)
+    # a failure whose draft asked more than the strength says which joint and by how much
+    heavy = v("heavy", False, 0.9, 5, 3000.0)
+    heavy["ergo"] |= {"ergo/required_strength_demand_peak": 1.54,
+                      "ergo/required_strength_worst_joint": "r_shoulder_abd",
+                      "ergo/required_strength_pct_capable_min": 1.5}  # fmt: skip
+    (r,) = rank_variants([heavy])
+    assert r["reason"] == (
+        "not executable (fall): not ranked on ergonomics; the drafted motion"
+        " needs 1.54 x the r_shoulder_abd's strength (2 % of workers capable)"
+    )
+    assert "strength" not in ranked[-1]["reason"]  # no required demand recorded: nothing said
 
 
 def test_activity_adders_from_the_timeline(spec, facts, arrays):

@@ -61,6 +61,18 @@ def test_draft_only_result_is_complete_and_json_safe(draft_only, nominal_spec, t
     assert s["precision"] == {"requested": "float32", "physics": "float32", "nets": "float32"}
     # the backend and matmul precision: on a CPU JAX's default (full float32) is kept
     assert s["runtime"]["backend"] == "cpu" and s["runtime"]["matmul_precision"] == "default"
+    # the draft's required torques: for a replay the same inverse dynamics as its tau
+    req = res.arrays["required_tau"]
+    assert req.shape == (h, 29)
+    np.testing.assert_allclose(req, res.arrays["tau"][:, :29], rtol=1e-6, atol=1e-4)
+    from core.model import build
+
+    lim = np.asarray(build(nominal_spec).torque_limit)
+    e = res.ergonomics
+    assert e["ergo/required_strength_demand_peak"] == pytest.approx(
+        float((np.abs(req) / lim).max()), rel=1e-6)  # fmt: skip
+    assert e["ergo/required_strength_demand_peak"] == pytest.approx(
+        e["ergo/strength_demand_peak"], rel=1e-5)  # fmt: skip
     doc = json.loads(json.dumps(res.to_json(), allow_nan=False))
     assert doc["metrics"]["phys/failure_class"] == m["phys/failure_class"]
     js, npz = res.save(tmp_path / "out")
