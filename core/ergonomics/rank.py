@@ -9,8 +9,9 @@ Order (documented rule): executable variants first, then lexicographically by
   4. job_id, so the order is deterministic.
 Variants that failed execution come last, in job_id order, labelled "not executable" — their
 ergonomic numbers (if any) describe a motion that did not happen and never make them "safe".
-Where the draft's required torques exceed a joint's 50th-percentile strength
-(`ergo/required_strength_demand_peak` >= 1), the reason says which joint and by how much.
+Where the draft's required torques, held for `ergo/required_strength_sustained_s`, exceed a
+joint's 50th-percentile strength (`ergo/required_strength_sustained_peak` >= 1), the reason
+says which joint and by how much.
 """
 
 from __future__ import annotations
@@ -54,15 +55,17 @@ def _reason(v: dict) -> str:
 
 
 def _beyond_strength(ergo: dict) -> str:
-    """'the drafted motion needs 1.54 x the l_shoulder_abd's strength (2 % capable)' when the
-    draft's required demand (ergo/required_strength_*) exceeds the 50th-percentile strength."""
-    peak = ergo.get("ergo/required_strength_demand_peak")
+    """'the drafted motion needs 1.41 x the l_shoulder_abd's strength for 0.5 s (8 % of
+    workers capable)' when the draft's demand held for ergo/required_strength_sustained_s
+    exceeds the 50th-percentile strength (brief peaks of the draft's accelerations do not)."""
+    peak = ergo.get("ergo/required_strength_sustained_peak")
     if not isinstance(peak, (int, float)) or not math.isfinite(peak) or peak < 1.0:
         return ""
-    pct = ergo.get("ergo/required_strength_pct_capable_min")
+    pct = ergo.get("ergo/required_strength_sustained_pct_capable")
     pct_s = f" ({pct:.0f} % of workers capable)" if isinstance(pct, (int, float)) else ""
-    joint = ergo.get("ergo/required_strength_worst_joint", "?")
-    return f"the drafted motion needs {peak:.2f} x the {joint}'s strength{pct_s}"
+    joint = ergo.get("ergo/required_strength_sustained_joint", "?")
+    held = ergo.get("ergo/required_strength_sustained_s", "?")
+    return f"the drafted motion needs {peak:.2f} x the {joint}'s strength for {held} s{pct_s}"
 
 
 def _fail_reason(v: dict) -> str:

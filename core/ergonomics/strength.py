@@ -55,18 +55,42 @@ def summarise(
     return scores, series
 
 
+# the draft's required demand is also read as held for this long: its inverse dynamics has
+# short peaks where a stage blend or a foot's touchdown accelerates a joint within a few frames
+# (the 24 kg trial's ankle inversion 2.3x its strength for 14 single frames of the walk), while
+# a hold beyond the strength (its shoulders' squeeze, 1.4x over 184 frames) is what fails a lift
+SUSTAIN_S = 0.5
+
+
+def sustained_ratio(ratio: np.ndarray, n: int) -> np.ndarray:
+    """(H - n + 1, J) the least demand of each joint over every window of n frames."""
+    n = max(1, min(int(n), ratio.shape[0]))
+    return np.lib.stride_tricks.sliding_window_view(ratio, n, axis=0).min(axis=-1)
+
+
 def required_summary(tau_nm: np.ndarray, torque_limit_nm: np.ndarray, hinge_names,
                      dt_s: float) -> tuple[dict, dict]:  # fmt: skip
     """What the drafted motion asks of each joint before the motors clip it: `tau_nm` (H, 29)
     the draft's inverse-dynamics hinge torques (core.execute.init_ff). The executed demand reads
     at most 1 (50 % capable) where a motor saturates; this one says by how much the task would
     exceed the strength: `ergo/required_strength_*`, with `..._saturated_frames` the frames
-    where some joint needs at least its strength and `..._over_joints` those joints with their
-    frame counts, most first ("l_shoulder_abd 184, r_shoulder_abd 184"; "" when none)."""
+    where some joint needs at least its strength, `..._over_joints` those joints with their
+    frame counts, most first ("l_shoulder_abd 184, r_shoulder_abd 184"; "" when none), and
+    `..._sustained_*` the same demand held for SUSTAIN_S (each joint's least demand over a
+    window; its peak, joint, window start and % capable)."""
     ratio = demand_ratio(tau_nm, torque_limit_nm)
     scores, series = summarise(ratio, hinge_names, dt_s, prefix="required_strength")
     over = (ratio >= SATURATED_RATIO).sum(axis=0)
     order = sorted((-int(c), str(n)) for n, c in zip(hinge_names, over, strict=True) if c > 0)
     scores["ergo/required_strength_over_joints"] = ", ".join(f"{n} {-c}" for c, n in order)
-    scores["ergo/required_strength_source"] = "inverse dynamics of the draft, unclipped"
+    held = sustained_ratio(ratio, round(SUSTAIN_S / dt_s))
+    k, j = np.unravel_index(int(np.argmax(held)), held.shape)
+    scores |= {
+        "ergo/required_strength_sustained_s": SUSTAIN_S,
+        "ergo/required_strength_sustained_peak": float(held[k, j]),
+        "ergo/required_strength_sustained_joint": str(hinge_names[j]),
+        "ergo/required_strength_sustained_t_s": float(k * dt_s),
+        "ergo/required_strength_sustained_pct_capable": float(pct_capable(held[k, j])),
+        "ergo/required_strength_source": "inverse dynamics of the draft, unclipped",
+    }
     return scores, series

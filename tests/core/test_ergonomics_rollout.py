@@ -152,6 +152,14 @@ def test_required_strength_beyond_the_motors(spec, facts, arrays):
     assert s["ergo/required_strength_over_joints"] == "r_shoulder_abd 4, l_shoulder_abd 3"
     assert rep.series["required_strength_demand_max"] == pytest.approx(
         [0.5] * 3 + [1.5] * 3 + [1.05] * 4)  # fmt: skip
+    # held for 0.5 s (15 frames here, more than the 10 steps: the whole rollout is the one
+    # window): each joint's least demand; l_shoulder_abd is 0 on steps 0-2
+    assert s["ergo/required_strength_sustained_peak"] == pytest.approx(0.5)
+    assert s["ergo/required_strength_sustained_joint"] == "lumbar_flex"
+    held = strength.sustained_ratio(np.abs(req) / 200.0, 3)  # windows of 3 steps
+    assert held.shape == (8, 29)
+    assert held[3, IDX["l_shoulder_abd"]] == pytest.approx(1.5)  # steps 3-5 all at 1.5
+    assert held[4, IDX["l_shoulder_abd"]] == 0.0 and held[7, IDX["r_shoulder_abd"]] == 1.05
     # the executed demand (tau) is scored as before, beside it
     assert s["ergo/strength_worst_joint"] == "lumbar_flex"
     assert s["ergo/strength_demand_peak"] == pytest.approx(0.75)
@@ -184,13 +192,14 @@ def test_ranking_puts_non_executable_last():
     assert math.isclose(ranked[1]["niosh_li"], 0.80)
     # a failure whose draft asked more than the strength says which joint and by how much
     heavy = v("heavy", False, 0.9, 5, 3000.0)
-    heavy["ergo"] |= {"ergo/required_strength_demand_peak": 1.54,
-                      "ergo/required_strength_worst_joint": "r_shoulder_abd",
-                      "ergo/required_strength_pct_capable_min": 1.5}  # fmt: skip
+    heavy["ergo"] |= {"ergo/required_strength_sustained_peak": 1.54,
+                      "ergo/required_strength_sustained_joint": "r_shoulder_abd",
+                      "ergo/required_strength_sustained_s": 0.5,
+                      "ergo/required_strength_sustained_pct_capable": 1.5}  # fmt: skip
     (r,) = rank_variants([heavy])
     assert r["reason"] == (
         "not executable (fall): not ranked on ergonomics; the drafted motion"
-        " needs 1.54 x the r_shoulder_abd's strength (2 % of workers capable)"
+        " needs 1.54 x the r_shoulder_abd's strength for 0.5 s (2 % of workers capable)"
     )
     assert "strength" not in ranked[-1]["reason"]  # no required demand recorded: nothing said
 
