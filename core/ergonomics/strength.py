@@ -77,7 +77,11 @@ def required_summary(tau_nm: np.ndarray, torque_limit_nm: np.ndarray, hinge_name
     where some joint needs at least its strength, `..._over_joints` those joints with their
     frame counts, most first ("l_shoulder_abd 184, r_shoulder_abd 184"; "" when none), and
     `..._sustained_*` the same demand held for SUSTAIN_S (each joint's least demand over a
-    window; its peak, joint, window start and % capable)."""
+    window; its peak, joint, window start and % capable). The inverse dynamics' palms squeeze
+    core.execute.init_ff.GRIP_SAFETY (1.5) x what friction needs to hold the load, so a lift
+    reads somewhat above what a just-sufficient grip would need (BENCHMARKS "The draft's
+    required strength": the eval trials that dropped their box read 1.27-1.40 held, those that
+    succeeded at most 1.09)."""
     ratio = demand_ratio(tau_nm, torque_limit_nm)
     scores, series = summarise(ratio, hinge_names, dt_s, prefix="required_strength")
     over = (ratio >= SATURATED_RATIO).sum(axis=0)
