@@ -18,6 +18,8 @@ METRIC_ROWS: tuple[tuple[tuple[str, ...], str, str], ...] = (
     (("ergo/niosh_li",), "NIOSH LI [-]", "min"),
     (("ergo/reba_peak",), "REBA peak [-]", "min"),
     (("ergo/l4l5_compression_peak_n",), "L4/L5 compression peak [N]", "min"),
+    # the draft's demand held 0.5 s before the motors clip it; above 1 the worker lacks strength
+    (("ergo/required_strength_sustained_peak",), "strength needed, held [× 50th pct]", "min"),
     (("phys/root_residual_peak_bw",), "root residual peak [BW]", "min"),
 )
 LEGEND_STOPS = ((0.0, (48, 18, 160)), (0.5, (235, 120, 40)), (1.0, (250, 240, 30)))

@@ -50,6 +50,9 @@ def check_table(table: list[list[str]], jobs: list[dict[str, Any]]) -> None:
         reba = j["metrics"].get("ergo/reba_peak")
         if isinstance(reba, int | float):
             assert rows["REBA peak [-]"][i].startswith(f"{reba:.3g}"), (reba, rows)
+        need = j["metrics"].get("ergo/required_strength_sustained_peak")
+        if isinstance(need, int | float):
+            assert rows["strength needed, held [× 50th pct]"][i].startswith(f"{need:.3g}"), rows
 
 
 def scrub(page: Any, live: Any) -> tuple[int, str]:

@@ -25,14 +25,18 @@ def test_best_value_marked_min_and_max_with_ties() -> None:
 
 
 def test_metric_table_marks_each_rows_best_column() -> None:
-    a = {"phys/success": True, "ergo/reba_peak": 7, "phys/work_kj": 1.25}
-    b = {"phys/success": False, "ergo/reba_peak": 5, "phys/work_kj": float("nan")}
+    a = {"phys/success": True, "ergo/reba_peak": 7, "phys/work_kj": 1.25,
+         "ergo/required_strength_sustained_peak": 0.93}  # fmt: skip
+    b = {"phys/success": False, "ergo/reba_peak": 5, "phys/work_kj": float("nan"),
+         "ergo/required_strength_sustained_peak": 1.4}  # fmt: skip
     out = metric_table_html([("A", a), ("B", b)])
     rows = {r.split("</td>")[0].split("<td>")[-1]: r for r in out.split("<tr>")[2:]}
     assert "yes ★" in rows["SR / executable"] and "no" in rows["SR / executable"]
     reba = rows["REBA peak [-]"]
     assert reba.index("7</td>") < reba.index("5 ★")  # B (second column) has the lower REBA
     assert "1.25</td>" in rows["work [kJ]"] and "★" not in rows["work [kJ]"]  # NaN is no value
+    need = rows["strength needed, held [× 50th pct]"]
+    assert need.index("0.93 ★") < need.index("1.4</td>")  # A needs less of the worker
 
 
 def test_heatmap_cells_from_sweep_grid() -> None:
