@@ -75,6 +75,33 @@ def _fns(lay: Any, horizon: int, substeps: int, dt_s: float, method: str) -> Any
     return compiled_for(lay, horizon, substeps, dt_s, method)
 
 
+REQUIRED_KEYS = (
+    "ergo/required_strength_sustained_peak",
+    "ergo/required_strength_sustained_joint",
+    "ergo/required_strength_demand_peak",
+)
+
+
+def required_strength(jobs: Sequence[Job], ex: Any) -> list[dict[str, Any]]:
+    """Per job, what its draft asks of the joints before the motors clip (core.ergonomics.
+    strength.required_summary of the runner's unbatched inverse dynamics, init_ff): the same for
+    every method, so computed once per job; REQUIRED_KEYS of each."""
+    from core.ergonomics import strength
+
+    out = []
+    for job in jobs:
+        horizon = int(job.da.qpos.shape[0]) - 1
+        _, hinge, _ = _fns(job.lay, horizon, ex.substeps, ex.dt_s, "draft-only").init_ff(
+            job.sa, job.da
+        )
+        s, _ = strength.required_summary(
+            np.asarray(hinge, float), np.asarray(job.sim.torque_limit, float),
+            job.sim.hinge_names, ex.dt_s,
+        )  # fmt: skip
+        out.append({k: s[k] for k in REQUIRED_KEYS})
+    return out
+
+
 def _batched(lay, horizon, substeps, dt_s, method, ex, size, mesh) -> dict[str, Callable]:
     """Jitted vmapped functions for one family, method kind and batch size (cached)."""
     kind = {"draft-only": "replay", "pd-only": "forward"}.get(method, "bptt")

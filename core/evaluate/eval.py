@@ -48,19 +48,21 @@ def _prepare(trials: Sequence[Trial], seed: int, window, draft_fn, progress) -> 
 
 def _execute(jobs, methods, ex, batch, progress, stop, keep_arrays) -> tuple[dict, dict, dict]:
     """Per method: per-job records (metrics + label), event signals, batch info."""
-    from core.evaluate.batched import run_jobs, score
+    from core.evaluate.batched import required_strength, run_jobs, score
 
     records: dict[str, list] = {}
     signals: dict[str, list] = {}
     info: dict[str, Any] = {}
+    need = required_strength(jobs, ex)  # the drafts' demand: the same for every method
     for m in methods:
         outs, info[m] = run_jobs(jobs, m, ex, batch, progress, stop)
         records[m], signals[m] = [], []
-        for job, out in zip(jobs, outs, strict=True):
+        for job, out, req in zip(jobs, outs, need, strict=True):
             metrics, events = score(job, out)
             rec = {
                 **job.label,
                 **metrics,
+                **req,
                 "executed": True,
                 "losses": out.losses,
                 "skipped_updates": out.skipped_updates,
@@ -201,6 +203,7 @@ def run_eval(
         "methods": methods,
         "rows": {m: tables.method_row(by_seed[m]) for m in methods},
         "failures": {m: tables.failure_breakdown(records[m]) for m in methods},
+        "required_strength": {m: tables.required_by_class(records[m]) for m in methods},
         "iterate0": {m: row for m, row in first.items() if row is not None},
         "scale": {
             "trials": trials,

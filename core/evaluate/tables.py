@@ -106,6 +106,25 @@ def failure_breakdown(records: Sequence[dict[str, Any]]) -> dict[str, int]:
     }
 
 
+REQUIRED_KEY = "ergo/required_strength_sustained_peak"
+
+
+def required_by_class(records: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Per failure class of the executed records: how many, and the range and mean of their
+    drafts' required strength held 0.5 s (× the 50th-percentile strength; above 1 the worker
+    lacks it; core.ergonomics.strength.required_summary)."""
+    by: dict[str, list[float]] = {}
+    for r in records:
+        v = r.get(REQUIRED_KEY)
+        if r.get("executed", True) and isinstance(v, int | float) and math.isfinite(v):
+            by.setdefault(str(r.get("phys/failure_class", "infeasible")), []).append(float(v))
+    order = [c for c in FAILURE_ORDER if c in by] + sorted(c for c in by if c not in FAILURE_ORDER)
+    return {
+        c: {"n": len(by[c]), "min": min(by[c]), "max": max(by[c]), "mean": float(np.mean(by[c]))}
+        for c in order
+    }
+
+
 def _fmt(cell: dict[str, Any], digits: int) -> str:
     if cell["mean"] is None:
         return "–"
@@ -173,6 +192,26 @@ def render_md(table: dict[str, Any]) -> str:
     for m in table["methods"]:
         counts = [str(table["failures"][m].get(c, 0)) for c in classes]
         lines.append(f"| {LABELS.get(m, m)} | " + " | ".join(counts) + " |")
+    need = table.get("required_strength") or {}
+    if any(need.get(m) for m in table["methods"]):
+        lines += [
+            "",
+            "## The drafts' required strength by outcome",
+            "",
+            "| Method | outcome: n, strength needed held 0.5 s (min–max) |",
+            "|---|---|",
+        ]
+        for m in [m for m in table["methods"] if need.get(m)]:
+            cells = "; ".join(
+                f"{c} {v['n']}, {v['min']:.2f}–{v['max']:.2f}" for c, v in need[m].items()
+            )
+            lines.append(f"| {LABELS.get(m, m)} | {cells} |")
+        lines += [
+            "",
+            "× the worker's 50th-percentile joint strength, from each draft's inverse dynamics "
+            "before the motors clip it (above 1: the drafted motion needs more than the worker "
+            "has; `ergo/required_strength_sustained_*`).",
+        ]
     s = table["scale"]
     lines += [
         "",

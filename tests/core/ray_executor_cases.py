@@ -254,3 +254,16 @@ def test_ray_eval_matches_the_local_one(local_ray, nominal_path):
             np.testing.assert_array_equal(a["arrays"]["qpos"], b["arrays"]["qpos"])
     b = remote["settings"]["batch"]["draft-only"]
     assert (b["executor"], b["tasks"]) == ("ray", 2)
+    # each record carries its draft's required strength: for a replay, its tau is the same
+    # inverse dynamics, so the instantaneous peak is tau's over the strength
+    for r in local["records"]["draft-only"]:
+        lim = np.asarray(r["arrays"]["job"].sim.torque_limit)
+        peak = float((np.abs(r["arrays"]["tau"][:, :29]) / lim).max())
+        assert r["ergo/required_strength_demand_peak"] == pytest.approx(peak, rel=1e-5)
+        held = r["ergo/required_strength_sustained_peak"]
+        assert 0.0 < held <= r["ergo/required_strength_demand_peak"]
+        assert r["ergo/required_strength_sustained_joint"] in r["arrays"]["job"].sim.hinge_names
+    need = local["table"]["required_strength"]["draft-only"]
+    assert {c: v["n"] for c, v in need.items()} == {
+        c: n for c, n in local["table"]["failures"]["draft-only"].items() if n
+    }

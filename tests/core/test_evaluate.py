@@ -412,3 +412,34 @@ def test_the_table_shows_iterate_0_beside_the_returned_iterate():
     md = tables.render_md(table)
     assert "| ExecHOI (full), iterate 0 | 0.50 ± 0.00 | 0.10 ± 0.00 | 16.50 ± 12.02 |" in md
     assert "| ExecHOI (full), returned | 0.75 ± 0.35 |" in md
+
+
+def test_required_strength_by_outcome_in_the_table():
+    """tables.required_by_class groups the executed records' held required strength by failure
+    class (infeasible drafts and records without the key left out); render_md prints it."""
+    from core.evaluate import tables
+
+    key = tables.REQUIRED_KEY
+    recs = [
+        {"executed": True, "phys/failure_class": "none", key: 0.8},
+        {"executed": True, "phys/failure_class": "object_drop", key: 1.4},
+        {"executed": True, "phys/failure_class": "none", key: 1.0},
+        {"executed": True, "phys/failure_class": "object_drop", key: 1.2},
+        {"executed": True, "phys/failure_class": "timeout"},  # no draft demand recorded
+        {"executed": False, "phys/failure_class": "infeasible", key: 9.0},
+    ]
+    need = tables.required_by_class(recs)
+    assert list(need) == ["none", "object_drop"]
+    assert need["none"] == {"n": 2, "min": 0.8, "max": 1.0, "mean": pytest.approx(0.9)}
+    assert need["object_drop"]["n"] == 2 and need["object_drop"]["mean"] == pytest.approx(1.3)
+    row = {k: {"mean": None, "std": None} for k, _, _ in tables.COLUMNS}
+    table = {"title": "t", "methods": ["pd-only"], "rows": {"pd-only": row},
+             "failures": {"pd-only": {"none": 2, "object_drop": 2}},
+             "required_strength": {"pd-only": need},
+             "scale": {"trials": 2, "seeds": 2, "horizon": 9, "substeps": 2, "iterations": 0,
+                       "window": None}}  # fmt: skip
+    md = tables.render_md(table)
+    assert "## The drafts' required strength by outcome" in md
+    assert "none 2, 0.80–1.00; object_drop 2, 1.20–1.40 |" in md
+    del table["required_strength"]
+    assert "required strength" not in tables.render_md(table)  # older tables render as before
