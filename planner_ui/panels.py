@@ -127,12 +127,8 @@ def _axis_value(cell: dict[str, Any], *names: str) -> float | None:
     return None
 
 
-def heatmap_cells(grid: dict[str, Any]) -> tuple[list[float], list[float], np.ndarray] | None:
-    """(masses, frictions, SR matrix [mass, friction]) of a sweep envelope, or None.
-
-    Accepts cells listed under `cells` / `points` / `results`, each naming the object mass
-    (`object.mass_kg` or `mass_kg`) and friction (`object.friction` or `friction`) directly or
-    under `params`, with a success rate (`success_rate`/`sr`) or 0/1 `feasible`/`success`."""
+def _grid_points(grid: dict[str, Any]) -> list[tuple[float, float, dict[str, Any]]] | None:
+    """(mass, friction, cell) of each cell of a sweep envelope that names both, or None."""
     cells = next((grid[k] for k in ("cells", "points", "results") if k in grid), None)
     if not isinstance(cells, list):
         return None
@@ -143,37 +139,71 @@ def heatmap_cells(grid: dict[str, Any]) -> tuple[list[float], list[float], np.nd
         mass = _axis_value(c, "object.mass_kg", "mass_kg")
         fric = _axis_value(c, "object.friction", "friction")
         if mass is not None and fric is not None:
-            pts.append((mass, fric, _cell_value(c)))
-    if not pts:
+            pts.append((mass, fric, c))
+    return pts or None
+
+
+def heatmap_cells(grid: dict[str, Any]) -> tuple[list[float], list[float], np.ndarray] | None:
+    """(masses, frictions, SR matrix [mass, friction]) of a sweep envelope, or None.
+
+    Accepts cells listed under `cells` / `points` / `results`, each naming the object mass
+    (`object.mass_kg` or `mass_kg`) and friction (`object.friction` or `friction`) directly or
+    under `params`, with a success rate (`success_rate`/`sr`) or 0/1 `feasible`/`success`."""
+    pts = _grid_points(grid)
+    if pts is None:
         return None
     masses = sorted({p[0] for p in pts})
     frics = sorted({p[1] for p in pts})
     sr = np.full((len(masses), len(frics)), np.nan)
-    for mass, fric, v in pts:
+    for mass, fric, c in pts:
+        v = _cell_value(c)
         sr[masses.index(mass), frics.index(fric)] = np.nan if v is None else v
     return masses, frics, sr
 
 
+def _cell_need(cell: dict[str, Any]) -> tuple[float, str] | None:
+    """(held demand, joint) of a sweep cell's required strength, or None when not recorded."""
+    v = cell.get("required_strength_held")
+    if isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v):
+        return float(v), str(cell.get("required_strength_joint") or "")
+    return None
+
+
 def heatmap_html(grid: dict[str, Any] | None) -> str:
-    """Mass × friction feasibility table coloured by success rate (or a reason it is absent)."""
+    """Mass × friction feasibility table coloured by success rate (or a reason it is absent);
+    where the envelope records it, each cell also shows the strength the draft needs there held
+    0.5 s (× the 50th percentile), in red where the worker lacks it."""
     parsed = heatmap_cells(grid) if isinstance(grid, dict) else None
     if parsed is None:
         return "<div style='font-size:12px'>No mass × friction sweep among these jobs.</div>"
     masses, frics, sr = parsed
+    need = {(m, f): n for m, f, c in _grid_points(grid) or [] if (n := _cell_need(c))}
     head = "".join(f"<th>{f:g}</th>" for f in frics)
     rows = []
     for i, mass in enumerate(masses):
         tds = []
-        for j in range(len(frics)):
+        for j, fric in enumerate(frics):
             v = sr[i, j]
             bg = "#ddd" if np.isnan(v) else f"rgb{ramp_rgb(v)}"
             txt = "–" if np.isnan(v) else f"{v:.2f}"
-            tds.append(f"<td style='background:{bg};text-align:center'>{txt}</td>")
+            tip = ""
+            if (mass, fric) in need:
+                held, joint = need[(mass, fric)]
+                over = held >= 1.0
+                ink = "#b00" if over else "#333"
+                txt += (f"<br><span class='need{' over' if over else ''}' "
+                        f"style='font-size:9px;color:{ink}'>{held:.2f}×</span>")  # fmt: skip
+                tip = html.escape(f"strength needed, held 0.5 s: {held:.2f} × {joint}", True)
+                tip = f" title='{tip}'"
+            tds.append(f"<td style='background:{bg};text-align:center'{tip}>{txt}</td>")
         rows.append(f"<tr><th>{mass:g}</th>{''.join(tds)}</tr>")
+    note = "cell = success rate (1 = feasible)"
+    if need:
+        note += "; below it the strength needed, held 0.5 s (× 50th pct; red: beyond it)"
     return (
         "<table style='font-size:11px;border-collapse:collapse'>"
         f"<tr><th>mass [kg] \\ friction</th>{head}</tr>{''.join(rows)}</table>"
-        "<div style='font-size:11px'>cell = success rate (1 = feasible)</div>"
+        f"<div style='font-size:11px'>{note}</div>"
     )
 
 

@@ -93,10 +93,21 @@ def event_figures(out_dir: Path, signals_by_method: dict[str, list[dict]]) -> li
     return paths
 
 
+RED = "#e8382f"
+_CELL = {"ha": "center", "va": "center"}
+
+
 def heatmap(
-    path: Path, rate: np.ndarray, mass_kg: Sequence[float], friction: Sequence[float], title: str
+    path: Path,
+    rate: np.ndarray,
+    mass_kg: Sequence[float],
+    friction: Sequence[float],
+    title: str,
+    need: np.ndarray | None = None,
 ) -> Path:
-    """Fig. 5: feasibility rate over (mass rows, friction columns), cells annotated."""
+    """Fig. 5: feasibility rate over (mass rows, friction columns), cells annotated. need (same
+    shape): the strength the draft needs in each cell, held 0.5 s (x the 50th percentile),
+    written under the rate, in red with the cell outlined where it is at least the strength."""
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5.6, 4.6), dpi=120)
     im = ax.imshow(rate, origin="lower", vmin=0.0, vmax=1.0, cmap="viridis", aspect="auto")
@@ -106,15 +117,21 @@ def heatmap(
     ax.set_ylabel("object mass (kg)")
     for i in range(rate.shape[0]):
         for j in range(rate.shape[1]):
-            ax.text(
-                j,
-                i,
-                f"{rate[i, j]:.2f}",
-                ha="center",
-                va="center",
-                fontsize=7,
-                color="w" if rate[i, j] < 0.6 else "k",
-            )
+            ink = "w" if rate[i, j] < 0.6 else "k"
+            n = np.nan if need is None else float(need[i, j])
+            shown = not np.isnan(n)
+            ax.text(j, i + 0.15 * shown, f"{rate[i, j]:.2f}", **_CELL, fontsize=7, color=ink)
+            if not shown:
+                continue
+            over = n >= 1.0
+            style = {"color": RED, "weight": "bold"} if over else {"color": ink}
+            ax.text(j, i - 0.2, f"{n:.2f}×", **_CELL, fontsize=6, **style)
+            if over:
+                box = plt.Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, lw=1.5, edgecolor=RED)
+                ax.add_patch(box)
+    if need is not None:
+        note = "below each rate: strength needed, held 0.5 s (× 50th pct); red: beyond it"
+        ax.text(0.0, -0.2, note, transform=ax.transAxes, fontsize=6, va="top")
     fig.colorbar(im, ax=ax, label="feasibility rate")
     ax.set_title(title)
     fig.tight_layout()

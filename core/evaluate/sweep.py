@@ -26,6 +26,10 @@ from core.spec import SpecError, VariantSpec, parse_spec
 MASS_RANGE_KG = (0.5, 60.0)
 FRICTION_RANGE = (0.05, 2.0)
 CLEARANCE_RANGE_M = (-0.1, 0.1)
+# per cell, the fixed draft's required strength held 0.5 s and its joint (rows carry
+# core.evaluate.batched.REQUIRED_KEYS; core.ergonomics.strength.required_summary)
+REQUIRED_HELD = "ergo/required_strength_sustained_peak"
+REQUIRED_JOINT = "ergo/required_strength_sustained_joint"
 DEFAULT_FRICTION = (0.3, 1.2)  # friction range of `--friction N` (a count)
 
 
@@ -84,7 +88,7 @@ def sweep_batch(
     fields}; draft: the nominal draft cut to the window (made here from spec when None).
     Replay r of cell c is randomised from SeedSequence([spec seed, c, r]), so a trial's row
     does not depend on which batch it is in."""
-    from core.evaluate.batched import run_jobs, score
+    from core.evaluate.batched import required_strength, run_jobs, score
     from core.evaluate.prep import draft_for, make_job, model_arrays
     from core.execute.layout import make_draft_arrays
     from core.model import build
@@ -126,7 +130,16 @@ def sweep_batch(
         jobs.append(make_job(label, sim, draft, key, (lay, sa), da, prior_src))
     batch = BatchSettings(**(settings.get("batch") or {}))
     outs, info = run_jobs(jobs, settings["method"], nominal.execution, batch, progress, should_stop)
-    rows = [{**j.label, **score(j, o)[0]} for j, o in zip(jobs, outs, strict=True)]
+    # what the fixed draft asks of the joints in each cell (the squeeze scales with the cell's
+    # mass over its friction): one inverse dynamics per cell, the same for all its replays
+    first: dict[int, Any] = {}
+    for j in jobs:
+        first.setdefault(int(j.label["cell"]), j)
+    need = dict(zip(first, required_strength(list(first.values()), nominal.execution), strict=True))
+    rows = [
+        {**j.label, **score(j, o)[0], **need[int(j.label["cell"])]}
+        for j, o in zip(jobs, outs, strict=True)
+    ]
     return _json_safe({"rows": rows, "batch": info})
 
 
@@ -213,12 +226,21 @@ def run_sweep(
         cell["feasibility_rate"] = cell["successes"] / max(len(mine), 1)
         cell["success_rate"] = cell["feasibility_rate"]  # the name planner_ui reads
         cell["failure_classes"] = dict(Counter(str(r["phys/failure_class"]) for r in mine))
+        cell["required_strength_held"] = mine[0][REQUIRED_HELD] if mine else None
+        cell["required_strength_joint"] = mine[0][REQUIRED_JOINT] if mine else None
     shape = tuple(len(axes[k]) for k in ("clearance_offset_m", "mass_kg", "friction"))
     rate = np.asarray([c["feasibility_rate"] for c in cells]).reshape(shape)
+    need = np.asarray(
+        [np.nan if c["required_strength_held"] is None else c["required_strength_held"]
+         for c in cells], float,
+    ).reshape(shape)  # fmt: skip
     envelope = {
         "axes": axes,
         "axis_order": ["clearance_offset_m", "mass_kg", "friction"],
         "feasibility_rate": rate.tolist(),
+        # the strength the fixed draft needs in each cell, held 0.5 s (x the 50th-percentile
+        # strength; >= 1: beyond the worker whatever the execution), indexed as feasibility_rate
+        "required_strength_held": need.tolist(),
         "cells": cells,
         "complete": len(cells) == int(np.prod(shape))
         and all(c["replays"] == replays for c in cells),
@@ -276,6 +298,8 @@ def write_sweep(out: Path, envelope: dict, rate: np.ndarray) -> list[str]:
             "fig5_heatmap.png" if len(ax["clearance_offset_m"]) == 1 else f"fig5_heatmap_c{k}.png"
         )
         title = f"Feasibility ({envelope['settings']['method']}, clearance {c * 100:+.1f} cm)"
-        heatmap(out / name, rate[k], ax["mass_kg"], ax["friction"], title)
+        need = envelope.get("required_strength_held")
+        heatmap(out / name, rate[k], ax["mass_kg"], ax["friction"], title,
+                None if need is None else np.asarray(need, float)[k])  # fmt: skip
         files.append(name)
     return files

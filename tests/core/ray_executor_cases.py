@@ -12,6 +12,8 @@ graphs, same CPU: the rows are identical exactly.
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import time
 from pathlib import Path
@@ -173,7 +175,7 @@ def _assert_rows_match(a: list[dict], b: list[dict]) -> None:
 
 
 @pytest.mark.timeout(1500)
-def test_ray_sweep_matches_the_local_one_and_stays_on_loopback(local_ray, tiny_sweep):
+def test_ray_sweep_matches_the_local_one_and_stays_on_loopback(local_ray, tiny_sweep, tmp_path):
     bad = [
         a
         for ino, a in _listening_sockets().items()
@@ -182,7 +184,7 @@ def test_ray_sweep_matches_the_local_one_and_stays_on_loopback(local_ray, tiny_s
     assert not bad, f"Ray listens on non-loopback addresses: {bad}"
     assert local_ray.cluster_resources().get("GPU", 0) == 0
 
-    local, t_local = tiny_sweep("local")
+    local, t_local = tiny_sweep("local", out_dir=tmp_path)
     events: list[dict] = []
     remote, t_ray = tiny_sweep("ray", progress=events.append)
     print(f"\ntiny sweep wall time: local {t_local:.1f} s, ray {t_ray:.1f} s")
@@ -195,8 +197,21 @@ def test_ray_sweep_matches_the_local_one_and_stays_on_loopback(local_ray, tiny_s
         assert [(r["cell"], r["replay"]) for r in doc["rows"]] == [(0, 0), (1, 0)]
         assert all(r["phys/failure_class"] is not None for r in doc["rows"])
     _assert_rows_match(local["rows"], remote["rows"])
-    for k in ("axes", "feasibility_rate", "cells"):
+    for k in ("axes", "feasibility_rate", "required_strength_held", "cells"):
         assert remote["envelope"][k] == local["envelope"][k]
+    # each cell records what the fixed draft asks of the worker there, held 0.5 s: the squeeze
+    # grows with the mass at the same friction, so the 16 kg cell needs more than the 8 kg one
+    env = local["envelope"]
+    need = [c["required_strength_held"] for c in env["cells"]]
+    assert all(math.isfinite(n) and n > 0 for n in need) and need[1] > need[0]
+    assert env["required_strength_held"] == [[[need[0]], [need[1]]]]  # [clearance][mass][friction]
+    assert all(c["required_strength_joint"] for c in env["cells"])
+    assert all(r["ergo/required_strength_sustained_peak"] == need[r["cell"]] for r in local["rows"])
+    # the sweep's files: envelope.json as returned, the Fig. 5 heatmap
+    assert local["files"] == ["envelope.json", "fig5_heatmap.png"]
+    assert json.loads((tmp_path / "envelope.json").read_text()) == env
+    png = tmp_path / "fig5_heatmap.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 2000
     b_local = local["envelope"]["settings"]["batch"]
     b_ray = remote["envelope"]["settings"]["batch"]
     assert (b_local["executor"], b_local["tasks"], b_local["chunks"]) == ("local", 1, 2)
@@ -222,7 +237,7 @@ def test_ray_sweep_stops_on_request(local_ray, tiny_sweep):
 
 
 @pytest.mark.timeout(1500)
-def test_ray_eval_matches_the_local_one(local_ray, nominal_path):
+def test_ray_eval_matches_the_local_one(local_ray, nominal_path, tmp_path):
     """An eval split into 2 Ray batch tasks (trials sampled, built and drafted on the Ray
     worker): the same per-trial records as in this process, exactly (draft-only, 2 trials)."""
     import numpy as np
@@ -238,7 +253,7 @@ def test_ray_eval_matches_the_local_one(local_ray, nominal_path):
     kw = dict(trials=2, seeds=1, methods=["draft-only"], window=WINDOW,
               batch=BatchSettings(batch_size=1), keep_arrays=True, draft_fn=make_draft)  # fmt: skip
     t = time.perf_counter()
-    local = run_eval(spec, executor="local", **kw)
+    local = run_eval(spec, executor="local", out_dir=tmp_path, **kw)
     t_local = time.perf_counter() - t
     t = time.perf_counter()
     remote = run_eval(spec, executor="ray", **kw)
@@ -267,3 +282,13 @@ def test_ray_eval_matches_the_local_one(local_ray, nominal_path):
     assert {c: v["n"] for c, v in need.items()} == {
         c: n for c, n in local["table"]["failures"]["draft-only"].items() if n
     }
+    # the eval's files: Table 3 as markdown and JSON, the event-aligned figures 2-4
+    from core.evaluate.figures import EVENT_FIGURES
+
+    figs = [f[0] for f in EVENT_FIGURES]
+    assert local["files"] == ["table.md", "table.json", *figs]
+    assert json.loads((tmp_path / "table.json").read_text())["table"] == local["table"]
+    assert "| Draft-only (A) |" in (tmp_path / "table.md").read_text()
+    for name in figs:
+        png = tmp_path / name
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 2000

@@ -56,6 +56,29 @@ def test_heatmap_cells_from_sweep_grid() -> None:
     assert heatmap_cells({"cells": [{"x": 1}]}) is None
 
 
+def test_heatmap_shows_the_strength_each_cell_needs() -> None:
+    grid = {
+        "cells": [
+            {"mass_kg": 8.0, "friction": 0.8, "success_rate": 1.0,
+             "required_strength_held": 0.62, "required_strength_joint": "r_shoulder_add"},
+            {"mass_kg": 24.0, "friction": 0.8, "success_rate": 0.0,
+             "required_strength_held": 1.4, "required_strength_joint": "l_shoulder_add"},
+            {"mass_kg": 24.0, "friction": 1.2, "success_rate": 0.5, "required_strength_held": None},
+        ]
+    }  # fmt: skip
+    html = heatmap_html(grid)
+    cells = html.split("<td")[1:]
+    assert len(cells) == 4  # 2 masses × 2 frictions, (8 kg, 1.2) not swept
+    assert "0.62×" in cells[0] and "class='need'" in cells[0] and "over" not in cells[0]
+    assert "1.40×" in cells[2] and "class='need over'" in cells[2]
+    assert "title='strength needed, held 0.5 s: 1.40 × l_shoulder_add'" in cells[2]
+    assert "×" not in cells[3].split("</td>")[0] and "0.50" in cells[3]  # not recorded: rate only
+    assert "strength needed" in html.split("</table>")[1]
+    # an envelope without required strength reads as before
+    plain = heatmap_html({"cells": [{"mass_kg": 8.0, "friction": 0.8, "success_rate": 1.0}]})
+    assert "need" not in plain and "strength" not in plain
+
+
 def test_ramp_endpoints_and_quantisation() -> None:
     assert ramp_rgb(0.0) == (48, 18, 160) and ramp_rgb(1.0) == (250, 240, 30)
     assert ramp_rgb(float("nan")) == ramp_rgb(0.0) and ramp_rgb(7.0) == ramp_rgb(1.0)
