@@ -72,6 +72,7 @@ def sweep_cmd(
             {
                 "axes": env["axes"],
                 "feasibility_rate": env["feasibility_rate"],
+                "required_strength_held": env["required_strength_held"],
                 "files": [str(out / f) for f in doc["files"]],
             }
         )
