@@ -196,6 +196,10 @@ def main() -> None:
     t0 = time.perf_counter()
     draft = _cached(Path(f"/tmp/exechoi_draft_{dkey}.pkl"), lambda: make_draft(sim))
     draft_s = time.perf_counter() - t0
+    from core.model import fit_handles
+
+    sim = fit_handles(sim, draft)  # task.coupling "good": hand-holds where the palms grip
+    m = sim.mj_model
     fkey = f"{dkey}_{hashlib.sha1((ROOT / 'core/execute/init_ff.py').read_bytes()).hexdigest()[:8]}"
     fkey += f"_s{init_ff.GRIP_SAFETY:g}{fset}"
 

@@ -85,22 +85,28 @@ def pair_penetration(sim, out, top: int = 4) -> list:
 
 
 def score(path: Path, pairs: bool = False, overrides: dict | None = None,
-          jitter: int | None = None, jitter_nm: float = JITTER_NM) -> dict:  # fmt: skip
+          jitter: int | None = None, jitter_nm: float = JITTER_NM,
+          coupling: str | None = None) -> dict:  # fmt: skip
     from diag_execution import _cached, id_feedforward, product_metrics
 
     from core.draft import make_draft
+    from core.ergonomics.strength import required_summary
     from core.execute.c_reference import Gains, rollout_c
-    from core.model import build
+    from core.model import build, fit_handles
     from core.spec import load_spec
 
     t0 = time.perf_counter()
     spec = load_spec(path)
     if overrides:
         spec = spec.with_execution(**overrides)
+    if coupling:
+        spec = spec.model_copy(update={"task": spec.task.model_copy(update={"coupling": coupling})})
     sim = build(spec)
     key = _key(path)
     draft = _cached(Path(f"/tmp/exechoi_score_draft_{key}.pkl"), lambda: make_draft(sim))
-    hinge, root = _cached(Path(f"/tmp/exechoi_score_ff_{key}.pkl"),
+    sim = fit_handles(sim, draft)  # coupling "good": hand-holds where the palms grip
+    fkey = f"{key}_{spec.task.coupling}"
+    hinge, root = _cached(Path(f"/tmp/exechoi_score_ff_{fkey}.pkl"),
                           lambda: id_feedforward(sim, draft))  # fmt: skip
     tl, rl = np.asarray(sim.torque_limit), np.asarray(sim.residual_limit)
     if jitter is not None:
@@ -116,8 +122,18 @@ def score(path: Path, pairs: bool = False, overrides: dict | None = None,
             "end_frame": pm["end_frame"], "slip_peak_cm_s": round(pm["slip_peak_cm_s"], 2),
             "site_slip_peak": pm["slip_peak"],
             "penetration_max_cm": round(pm["penetration_max_cm"], 3),
+            "coupling": spec.task.coupling,
+            "required_held": _held(required_summary, hinge, tl, sim),
             **draft_figures(sim, draft), **extra,
             "s": round(time.perf_counter() - t0, 1)}  # fmt: skip
+
+
+def _held(required_summary, hinge, tl, sim) -> list:
+    """[held 0.5 s required strength, joint] of the draft's ID (x the 50th-percentile)."""
+    s, _ = required_summary(np.asarray(hinge, float), tl, sim.hinge_names,
+                            float(sim.spec.execution.dt_s))  # fmt: skip
+    return [round(float(s["ergo/required_strength_sustained_peak"]), 3),
+            s["ergo/required_strength_sustained_joint"]]  # fmt: skip
 
 
 def main() -> int:
@@ -133,10 +149,15 @@ def main() -> int:
     )
     ap.add_argument("--jitter", type=int, metavar="SEED", help="feed-forward noise replica")
     ap.add_argument("--jitter-nm", type=float, default=JITTER_NM, help="its std (N m)")
+    ap.add_argument(
+        "--coupling",
+        choices=("good", "fair", "poor"),
+        help="override task.coupling (good: hand-holds, core.model.fit_handles)",
+    )
     a = ap.parse_args()
     overrides = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.set)}
     for path in a.specs:
-        res = score(path, a.pairs, overrides, a.jitter, a.jitter_nm)
+        res = score(path, a.pairs, overrides, a.jitter, a.jitter_nm, a.coupling)
         print(json.dumps({**res, "set": overrides, "jitter": a.jitter, "jitter_nm": a.jitter_nm}),
               flush=True)  # fmt: skip
     return 0

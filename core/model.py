@@ -17,6 +17,10 @@ from core.body.stance import stand_qpos
 from core.scene.checks import check_buildable
 from core.scene.errors import BuildError
 from core.scene.scene import (
+    HANDLE_GEOMS,
+    HANDLE_IN_M,
+    HANDLE_OUT_M,
+    HANDLE_THICK_M,
     OBJECT_CONDIM,
     add_contact_pairs,
     add_scene,
@@ -43,7 +47,8 @@ KNEE_DAMPING_RATIO = 0.1  # the knees only: at 0.3 (kd 184 N m s/rad) the dampin
 PD_KP_H_OVER_KD = 1.0  # ... and kd >= kp * timestep / 1.0: with kd integrated implicitly, the
 # explicit spring is then stable even for light joints (first-order limit kp * h / kd < 2)
 
-__all__ = ["HINGE_NAMES", "KEYPOINTS", "BuildError", "SimModel", "build"]
+__all__ = ["HANDLE_GEOMS", "HINGE_NAMES", "KEYPOINTS", "BuildError", "SimModel", "build",
+           "fit_handles", "has_handles"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -187,9 +192,10 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
     spec_mj.modelname = "exechoi"
     timestep_s = _options(spec_mj, spec)
     info = add_humanoid(spec_mj, stature_m, mass_kg, spec.worker.sex)
-    add_scene(spec_mj, spec.scene, spec.object, base_dir)
+    handles = spec.task.coupling == "good"  # NIOSH: handles or hand-hold cut-outs
+    add_scene(spec_mj, spec.scene, spec.object, base_dir, handles=handles)
     timeconst_s = max(spec.execution.contact_timeconst_s, 2.0 * timestep_s)
-    pairs = contact_pairs(spec.scene, spec.object, spec.execution.grip_torsion_m)
+    pairs = contact_pairs(spec.scene, spec.object, spec.execution.grip_torsion_m, handles)
     add_contact_pairs(spec_mj, pairs, (timeconst_s, 1.0), SOLIMP)
     torque_limit = torque_limits_nm(mass_kg)
     weight_n = mass_kg * GRAVITY_M_S2
@@ -221,6 +227,7 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         "grip_condim": next(
             p.condim for p in pairs if p.geom1.endswith("_palm_geom") and p.geom2 == "object_geom"
         ),
+        "hand_holds": handles,  # task.coupling "good": a lip over each palm (fit_handles)
         "root_velocity_target": spec.execution.root_velocity_target,
         "solref": [timeconst_s, 1.0],
         "solimp": list(SOLIMP),
@@ -268,3 +275,58 @@ def build(spec: VariantSpec, base_dir: str | Path = ".") -> SimModel:
         segment_mass_kg=dict(info.segment_mass_kg),
         contact_pairs=tuple((p.geom1, p.geom2, p.friction, p.friction_source) for p in pairs),
     )
+
+
+def has_handles(sim: SimModel) -> bool:
+    """Whether the object has hand-holds (built for task.coupling "good")."""
+    return HANDLE_GEOMS[0] in sim.geom_ids
+
+
+def fit_handles(sim: SimModel, draft) -> SimModel:
+    """The model with each hand-hold moved over its palm as the draft closes the grip.
+
+    A hand-hold is where the hand takes the box, so it is placed from the draft (any object
+    with duck-typed `qpos` (T, nq) and `contacts` (T, 4) in KEYPOINTS order): at the first frame
+    where both palms are scheduled on the object, the lip's underside touches the highest
+    point of the palm box (its wrist end: the fingers point down the face) and it spans the
+    palm's extent along the face, 1 cm either side. Lifting, the palm pushes up on the lip,
+    so the box's weight bears on the hands' upper edges rather than on the friction of their
+    squeeze. A model without hand-holds, or a draft that never grips, is returned as it is.
+    Returns a new SimModel (its MjModel copied, its MJX model put again); `settings`
+    records each lip's box-frame centre."""
+    import copy
+    import dataclasses
+
+    if not has_handles(sim):
+        return sim
+    on = np.asarray(draft.contacts)[:, 2:4] > 0
+    grip = np.flatnonzero(on.all(axis=1))
+    if grip.size == 0:
+        return sim
+    k = int(grip[0])
+    m = copy.copy(sim.mj_model)
+    d = mujoco.MjData(m)
+    d.qpos[:] = np.asarray(draft.qpos)[k]
+    mujoco.mj_kinematics(m, d)
+    ob = sim.body_ids["object"]
+    rot, origin = d.xmat[ob].reshape(3, 3), d.xpos[ob]
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
+    hy = float(sim.spec.object.size_m[1]) / 2
+    fitted = {}
+    for side, name, sign in zip("lr", HANDLE_GEOMS, (-1.0, 1.0), strict=True):
+        g = sim.geom_ids[f"{side}_palm_geom"]
+        corners = d.geom_xpos[g] + (signs * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
+        local = (corners - origin) @ rot  # box frame
+        x0, x1 = local[:, 0].min() - 0.01, local[:, 0].max() + 0.01
+        h = sim.geom_ids[name]
+        m.geom_size[h] = [(x1 - x0) / 2, (HANDLE_IN_M + HANDLE_OUT_M) / 2, HANDLE_THICK_M / 2]
+        m.geom_pos[h] = [
+            (x0 + x1) / 2,
+            sign * (hy + (HANDLE_OUT_M - HANDLE_IN_M) / 2),
+            local[:, 2].max() + HANDLE_THICK_M / 2,
+        ]
+        m.geom_rbound[h] = float(np.linalg.norm(m.geom_size[h]))
+        m.geom_aabb[h] = [0.0, 0.0, 0.0, *m.geom_size[h]]
+        fitted[name] = [round(float(v), 4) for v in m.geom_pos[h]]
+    settings = {**sim.settings, "hand_hold_pos_m": fitted, "hand_hold_fit_frame": k}
+    return dataclasses.replace(sim, mj_model=m, mjx_model=_put_model(m), settings=settings)

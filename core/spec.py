@@ -209,7 +209,12 @@ class TaskSpec(_Strict):
     transport_speed_m_s: float = _f(0.2, 2.0, "m/s", 0.8, "walking speed while carrying")
     frequency_per_min: float = _f(0.0, 20.0, "1/min", 1.0, "lift frequency")
     duration_h: float = _f(0.0, 8.0, "h", 1.0, "work duration")
-    coupling: Literal["good", "fair", "poor"] = "fair"
+    coupling: Literal["good", "fair", "poor"] = Field(
+        "fair",
+        description="hand-object coupling (NIOSH): the lifting index's coupling multiplier; "
+        "'good' (handles or hand-hold cut-outs) also gives the executed box a hand-hold over "
+        "each palm, so it hangs on the hands instead of on the friction of their squeeze",
+    )
 
 
 class ModuleSwitches(_Strict):

@@ -26,7 +26,7 @@ def check_methods(methods: Sequence[str]) -> list[str]:
 def _prepare(trials: Sequence[Trial], seed: int, window, draft_fn, progress) -> tuple[list, list]:
     """Jobs of the trials whose draft is feasible, and records of those that are not."""
     from core.evaluate.prep import draft_for, make_job
-    from core.model import BuildError, build
+    from core.model import BuildError, build, fit_handles
 
     jobs, infeasible = [], []
     for t in trials:
@@ -40,7 +40,7 @@ def _prepare(trials: Sequence[Trial], seed: int, window, draft_fn, progress) -> 
         if not draft.feasible:
             infeasible.append({**label, "reason": draft.reason})
         else:
-            jobs.append(make_job(label, sim, draft))
+            jobs.append(make_job(label, fit_handles(sim, draft), draft))
         if progress is not None:
             progress({"stage": "draft", "seed": seed, "trial": t.index, "trials": len(trials)})
     return jobs, infeasible

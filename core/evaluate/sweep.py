@@ -91,7 +91,7 @@ def sweep_batch(
     from core.evaluate.batched import required_strength, run_jobs, score
     from core.evaluate.prep import draft_for, make_job, model_arrays
     from core.execute.layout import make_draft_arrays
-    from core.model import build
+    from core.model import build, fit_handles
     from core.runner import Infeasible, _json_safe
 
     nominal = parse_spec(spec)
@@ -102,6 +102,7 @@ def sweep_batch(
         draft = draft_for(sim0, tuple(window) if window else None)
     if not draft.feasible:
         raise Infeasible(draft.reason)
+    sim0 = fit_handles(sim0, draft)
     lay0, sa0 = model_arrays(sim0)
     da = make_draft_arrays(sim0, lay0, draft)
     prior_src = (sim0, lay0, sa0, da)  # the nets' prior: distilled once on the fixed draft
@@ -112,7 +113,7 @@ def sweep_batch(
         ci, r = int(t["cell"]), int(t["replay"])
         if ci not in built:
             m, f, c = t["mass_kg"], t["friction"], t["clearance_offset_m"]
-            sim = build(cell_spec(nominal, m, f, c))
+            sim = fit_handles(build(cell_spec(nominal, m, f, c)), draft)
             lay, sa = model_arrays(sim)
             if lay.key() != lay0.key():
                 raise SpecError(

@@ -26,6 +26,10 @@ GRAVITY = 9.81
 # rose 0.2 m (C reference, 5 % BW; 2.5 gave no more, the shoulders saturate). Session 2 measured
 # on the old law/draft that three AdamW steps on the grasp window then raised J (4.97 -> 6.83)
 GRIP_SAFETY = 1.5
+# with hand-holds (task.coupling "good") the lips carry the weight; the squeeze only steadies the
+# box. 22.0 kg box (the 17.2 kg trial s1_i1 made heavier), C reference: 0.3 holds it through the
+# carry (slip peak 10.6 cm/s); 0.0 lets it swing on the lips (26.9 cm/s) (BENCHMARKS, session 26)
+HANDLE_GRIP_SAFETY = 0.3
 RIDGE_FORCE = 1e-6  # per N² (forces are cheap)
 RIDGE_MOMENT = 1e-3  # per (N·m)²: foot/palm moments are penalised so forces carry the load
 QACC_SMOOTH_FRAMES = 2.0  # Gaussian σ (frames) on the draft's qacc: its stage blends have
@@ -81,7 +85,7 @@ def _frame(lay: Layout, sa: SimArrays, qpos, qvel, qacc, gates):
     pl, pr = pts[palm_idx[0]], pts[palm_idx[1]]
     inward = (pr - pl) / jnp.maximum(jnp.linalg.norm(pr - pl), 1e-6)
     mu = jnp.min(sa.friction[np.asarray(lay.grip_slots)])
-    f_sq = GRIP_SAFETY * sa.m.body_mass[lay.object_body_id] * GRAVITY / (2.0 * mu)
+    f_sq = sa.grip_safety * sa.m.body_mass[lay.object_body_id] * GRAVITY / (2.0 * mu)
     for j, sign in zip(palm_idx, (1.0, -1.0), strict=True):
         tau_h = tau_h + gates[j] * jac[j][0][hum] @ (sign * f_sq * inward)
     # feet: floor wrenches w_i at the sole sites explain the root's 6 components

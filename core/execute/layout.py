@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from core.model import KEYPOINTS
+from core.model import HANDLE_GEOMS, KEYPOINTS, has_handles
 
 N_HINGE = 29
 N_RESIDUAL = 6
@@ -84,6 +84,7 @@ class SimArrays:
     friction: jax.Array  # (ncon,) Coulomb μ of each contact slot
     root_kp: jax.Array  # (6,) residual PD on the root pose: N/m, N·m/rad
     root_kd: jax.Array  # (6,) N·s/m, N·m·s/rad
+    grip_safety: jax.Array  # () the ID's squeeze over what friction needs to hold the object
 
 
 @_register
@@ -123,7 +124,7 @@ def _geom_groups(mj: Any, geom_pairs: np.ndarray) -> dict[str, Any]:
             if kp is None:
                 return "body"
             return ("foot_" if kp in FOOT_KEYPOINTS else "palm_") + kp[0]
-        if n == "object_geom":
+        if n == "object_geom" or n in HANDLE_GEOMS:  # a hand-hold is part of the object
             return "object"
         if n == "floor":
             return "floor"
@@ -206,6 +207,8 @@ def make_layout(sim: Any, d_stand: Any = None, geom_pairs: np.ndarray | None = N
 
 def make_sim_arrays(sim: Any, d_stand: Any = None, dtype=jnp.float32) -> SimArrays:
     """Traced variant numbers of a SimModel."""
+    from core.execute.init_ff import GRIP_SAFETY, HANDLE_GRIP_SAFETY
+
     mj = sim.mj_model
     d = stand_data(sim) if d_stand is None else d_stand
     friction = np.asarray(d._impl.contact.friction)[:, 0]
@@ -229,6 +232,7 @@ def make_sim_arrays(sim: Any, d_stand: Any = None, dtype=jnp.float32) -> SimArra
         friction=f(friction),
         root_kp=f(root_kp),
         root_kd=f(root_kd),
+        grip_safety=f(HANDLE_GRIP_SAFETY if has_handles(sim) else GRIP_SAFETY),
     )
 
 

@@ -124,7 +124,7 @@ def execute(
     from core.draft.cache import cached_draft
     from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
     from core.execute.netloop import net_dtype_for
-    from core.model import build
+    from core.model import build, fit_handles
     from core.runner import Cancelled, Infeasible, Result
 
     if should_stop is not None and should_stop():
@@ -137,6 +137,7 @@ def execute(
     timings["build_draft_s"] = time.perf_counter() - t
     if not draft.feasible:
         raise Infeasible(draft.reason)
+    sim = fit_handles(sim, draft)  # task.coupling "good": the hand-holds go where the palms grip
     _notify(progress, {"stage": "draft", "iteration": 0, "iterations": spec.execution.iterations})
     d_stand = stand_data(sim)
     lay = make_layout(sim, d_stand)

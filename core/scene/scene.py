@@ -93,10 +93,24 @@ def _obstacles(spec: mujoco.MjSpec, scene: SceneSpec, base_dir: str | Path) -> l
     return names
 
 
+HANDLE_GEOMS = ("object_handle_l", "object_handle_r")
+HANDLE_THICK_M = 0.02  # a hand-hold's lip: thickness, and its reach in and out of the side face
+HANDLE_IN_M, HANDLE_OUT_M = 0.02, 0.03
+
+
 def add_scene(
-    spec: mujoco.MjSpec, scene: SceneSpec, obj: ObjectSpec, base_dir: str | Path = "."
+    spec: mujoco.MjSpec,
+    scene: SceneSpec,
+    obj: ObjectSpec,
+    base_dir: str | Path = ".",
+    handles: bool = False,
 ) -> list[str]:
-    """Add floor, surfaces, obstacles and the free object; return the obstacle geom names."""
+    """Add floor, surfaces, obstacles and the free object; return the obstacle geom names.
+
+    handles: the object has a hand-hold on each side face (task.coupling "good"): a lip
+    (HANDLE_GEOMS, part of the object body, massless) that the palm's upper edge pushes up
+    against, so the box hangs on the hands rather than on the friction of their squeeze. Built
+    at the top rim of the faces; core.model.fit_handles moves each over its palm's grip."""
     world = spec.worldbody
     world.add_geom(
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=(20, 20, 0.1), rgba=(0.8, 0.8, 0.8, 1)
@@ -117,11 +131,22 @@ def add_scene(
         size=tuple(v / 2 for v in obj.size_m),
         rgba=(0.8, 0.6, 0.3, 1),
     )
+    if handles:
+        hx, hy, hz = (v / 2 for v in obj.size_m)
+        for name, sign in zip(HANDLE_GEOMS, (-1.0, 1.0), strict=True):
+            body.add_geom(
+                name=name,
+                type=mujoco.mjtGeom.mjGEOM_BOX,
+                size=(hx, (HANDLE_IN_M + HANDLE_OUT_M) / 2, HANDLE_THICK_M / 2),
+                pos=(0.0, sign * (hy + (HANDLE_OUT_M - HANDLE_IN_M) / 2), hz - HANDLE_THICK_M / 2),
+                rgba=(0.55, 0.35, 0.15, 1),
+                mass=0.0,
+            )
     return names
 
 
 def contact_pairs(
-    scene: SceneSpec, obj: ObjectSpec, grip_torsion_m: float = 0.0
+    scene: SceneSpec, obj: ObjectSpec, grip_torsion_m: float = 0.0, handles: bool = False
 ) -> list[ContactPair]:
     """The explicit pairs (self-collision and everything else off).
 
@@ -129,13 +154,19 @@ def contact_pairs(
     on the floor use scene.floor_friction; palms on the object and the object on the pick-up
     surface / platform use object.friction; the object on the floor uses the smaller of the two.
     Body–obstacle clearance is a signed-distance penalty in the losses, not a contact.
-    `grip_torsion_m` > 0 gives the palm–object pairs torsional friction (condim 4)."""
+    `grip_torsion_m` > 0 gives the palm–object pairs torsional friction (condim 4); with
+    `handles` each palm also touches its side's hand-hold (as it touches the object)."""
     mu_f, mu_o = scene.floor_friction, obj.friction
     pairs = [ContactPair(g, "floor", mu_f, "scene.floor_friction") for g in SOLE_GEOMS]
     pairs += [
         ContactPair(f"{s}_palm_geom", "object_geom", mu_o, "object.friction", grip_torsion_m)
         for s in "lr"
     ]
+    if handles:
+        pairs += [
+            ContactPair(f"{s}_palm_geom", h, mu_o, "object.friction", grip_torsion_m)
+            for s, h in zip("lr", HANDLE_GEOMS, strict=True)
+        ]
     pairs += [
         ContactPair("object_geom", "pickup", mu_o, "object.friction"),
         ContactPair("object_geom", "platform", mu_o, "object.friction"),

@@ -1,0 +1,159 @@
+"""Hand-holds (task.coupling "good"): the lips on the box's side faces, placed over the palms'
+grip by core.model.fit_handles, and what they change in MuJoCo C: a box heavier than the
+squeeze can hold hangs on the palms' upper edges instead of sliding down them.
+
+Host work and MuJoCo C only, plus one inverse-dynamics graph (the C rollout's feed-forward) on
+a 40-frame window from the palms' closing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+import pytest
+
+WINDOW = ("grasp", 40)
+
+
+@pytest.fixture(scope="module")
+def good_spec(nominal_path):
+    from core.spec import load_spec
+
+    spec = load_spec(nominal_path)
+    return spec.model_copy(update={"task": spec.task.model_copy(update={"coupling": "good"})})
+
+
+def _corners(m, d, g) -> np.ndarray:
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
+    return d.geom_xpos[g] + (signs * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
+
+
+def _box_frame(sim, d, pts) -> np.ndarray:
+    ob = sim.body_ids["object"]
+    return (pts - d.xpos[ob]) @ d.xmat[ob].reshape(3, 3)
+
+
+def test_only_good_coupling_builds_hand_holds(good_spec):
+    from core.model import HANDLE_GEOMS, build, has_handles
+    from core.scene.scene import contact_pairs
+
+    sim = build(good_spec)
+    fair = build(good_spec.model_copy(update={"task": good_spec.task.model_copy(
+        update={"coupling": "fair"})}))  # fmt: skip
+    assert has_handles(sim) and not has_handles(fair)
+    assert sim.settings["hand_holds"] is True and fair.settings["hand_holds"] is False
+    names = {(a, b) for a, b, _, _ in sim.contact_pairs}
+    assert {("l_palm_geom", HANDLE_GEOMS[0]), ("r_palm_geom", HANDLE_GEOMS[1])} <= names
+    assert not any(HANDLE_GEOMS[0] in p for p in {(a, b) for a, b, _, _ in fair.contact_pairs})
+    # a lip touches only its palm: never the surfaces, the floor or the other hand
+    lip = [p for p in contact_pairs(good_spec.scene, good_spec.object, 0.08, True)
+           if p.geom2 in HANDLE_GEOMS]  # fmt: skip
+    assert [(p.geom1, p.geom2, p.condim) for p in lip] == [
+        ("l_palm_geom", HANDLE_GEOMS[0], 4), ("r_palm_geom", HANDLE_GEOMS[1], 4)]  # fmt: skip
+    # massless: the object's mass and inertia are the spec's either way
+    ob = sim.body_ids["object"]
+    assert sim.mj_model.body_mass[ob] == pytest.approx(fair.mj_model.body_mass[ob])
+    np.testing.assert_allclose(sim.mj_model.body_inertia[ob], fair.mj_model.body_inertia[ob])
+
+
+def test_fit_puts_each_lip_on_its_palms_upper_edge(good_spec, nominal_sim_draft):
+    from core.execute.layout import make_layout, make_sim_arrays, stand_data
+    from core.model import HANDLE_GEOMS, build, fit_handles
+
+    _, draft = nominal_sim_draft  # the draft does not depend on the hand-holds
+    sim = build(good_spec)
+    fitted = fit_handles(sim, draft)
+    assert fitted is not sim and fitted.mj_model is not sim.mj_model
+    k = fitted.settings["hand_hold_fit_frame"]
+    on = np.asarray(draft.contacts)[:, 2:4] > 0
+    assert on[k].all() and not on[:k].all(axis=1).any()  # the first frame both palms grip
+    m, d = fitted.mj_model, mujoco.MjData(fitted.mj_model)
+    d.qpos[:] = np.asarray(draft.qpos)[k]
+    mujoco.mj_kinematics(m, d)
+    hy = good_spec.object.size_m[1] / 2
+    for side, name, sign in zip("lr", HANDLE_GEOMS, (-1, 1), strict=True):
+        palm = _box_frame(fitted, d, _corners(m, d, fitted.geom_ids[f"{side}_palm_geom"]))
+        lip = _box_frame(fitted, d, _corners(m, d, fitted.geom_ids[name]))
+        assert lip[:, 2].min() == pytest.approx(palm[:, 2].max(), abs=1e-9)  # touching above
+        assert lip[:, 0].min() < palm[:, 0].min() and lip[:, 0].max() > palm[:, 0].max()
+        # from 2 cm inside the side face to 3 cm out of it, on the palm's side
+        face = sign * hy
+        assert sorted(sign * lip[:, 1])[0] == pytest.approx(sign * face - 0.02, abs=1e-9)
+        assert sorted(sign * lip[:, 1])[-1] == pytest.approx(sign * face + 0.03, abs=1e-9)
+        np.testing.assert_allclose(fitted.settings["hand_hold_pos_m"][name],
+                                   m.geom_pos[fitted.geom_ids[name]], atol=1e-4)  # fmt: skip
+    # the MJX model carries the fitted lips; the built model is untouched
+    h = fitted.geom_ids[HANDLE_GEOMS[1]]
+    np.testing.assert_allclose(np.asarray(fitted.mjx_model.geom_pos)[h], m.geom_pos[h], atol=1e-6)
+    assert not np.allclose(sim.mj_model.geom_pos[h], m.geom_pos[h])
+    # the layout counts a lip as the object (the palms' contact slots), and the squeeze drops
+    fair = build(good_spec.model_copy(update={"task": good_spec.task.model_copy(
+        update={"coupling": "fair"})}))  # fmt: skip
+    lay = make_layout(fitted, stand_data(fitted))
+    lay0 = make_layout(fair, stand_data(fair))
+    assert len(lay.grip_slots) == 2 * len(lay0.grip_slots)  # + each palm-lip pair (box-box)
+    assert float(make_sim_arrays(fitted).grip_safety) == pytest.approx(0.3)
+    assert float(make_sim_arrays(fair).grip_safety) == pytest.approx(1.5)
+    # nothing to fit: no hand-holds, or no grip in the draft
+    assert fit_handles(fair, draft) is fair
+    nogrip = dataclasses.replace(draft, contacts=np.zeros_like(np.asarray(draft.contacts)))
+    assert fit_handles(sim, nogrip) is sim
+
+
+def _lift(spec, draft, mass_kg: float) -> dict:
+    """The window's C rollout of the execution law (ID feed-forward + PD) with the object made
+    mass_kg (the draft held fixed, as a sweep does): how far the box rose against the draft,
+    and how far the palms slid along the box's side faces."""
+    import jax
+
+    from core.execute.c_reference import Gains, rollout_c
+    from core.execute.init_ff import inverse_dynamics_ff
+    from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
+    from core.model import build, fit_handles
+
+    spec = spec.model_copy(update={"object": spec.object.model_copy(update={"mass_kg": mass_kg})})
+    sim = fit_handles(build(spec), draft)
+    ds = stand_data(sim)
+    lay, sa = make_layout(sim, ds), make_sim_arrays(sim, ds)
+    da = make_draft_arrays(sim, lay, draft)
+    _, hinge, root = jax.jit(lambda s, a: inverse_dynamics_ff(lay, s, a, spec.execution.dt_s))(
+        sa, da
+    )
+    tl, rl = np.asarray(sim.torque_limit), np.asarray(sim.residual_limit)
+    tau = np.concatenate([np.clip(np.asarray(hinge, float), -tl, tl),
+                          np.clip(np.asarray(root, float), -rl, rl)], 1)  # fmt: skip
+    out = rollout_c(sim.mj_model, Gains.from_sim(sim), np.asarray(sim.hinge_qpos_adr),
+                    np.asarray(draft.qpos, float), np.asarray(draft.qvel[0], float), tau,
+                    spec.execution.substeps)  # fmt: skip
+    q = out["qpos"]
+    assert np.isfinite(q).all()
+    m, d = sim.mj_model, mujoco.MjData(sim.mj_model)
+    palm_z = []
+    for qk in q:
+        d.qpos[:] = qk
+        mujoco.mj_kinematics(m, d)
+        sites = np.array([d.site_xpos[sim.site_ids[f"{s}_palm"]] for s in "lr"])
+        palm_z.append(_box_frame(sim, d, sites)[:, 2])
+    oz = sim.object_qpos_adr + 2
+    dq = np.asarray(draft.qpos)
+    return {
+        "rise": float(q[-1, oz] - q[0, oz]),
+        "draft_rise": float(dq[-1, oz] - dq[0, oz]),
+        "slide": float(np.abs(np.asarray(palm_z) - palm_z[0]).max()),
+    }
+
+
+def test_a_box_too_heavy_for_the_squeeze_hangs_on_the_hand_holds(good_spec, nominal_sim_draft):
+    from core.evaluate.prep import slice_draft, window_start
+
+    _, full = nominal_sim_draft
+    draft = slice_draft(full, window_start(full, WINDOW[0]), WINDOW[1])
+    fair = good_spec.model_copy(update={"task": good_spec.task.model_copy(
+        update={"coupling": "fair"})})  # fmt: skip
+    held, squeezed = _lift(good_spec, draft, 26.0), _lift(fair, draft, 26.0)
+    print(f"\nhand-holds {held}\nsqueeze    {squeezed}")
+    assert held["draft_rise"] > 0.05  # the window lifts the box
+    assert held["slide"] < 0.01 and held["rise"] > 0.7 * held["draft_rise"], held
+    assert squeezed["slide"] > 3 * held["slide"] + 0.01, squeezed
