@@ -105,7 +105,9 @@ def score(path: Path, pairs: bool = False, overrides: dict | None = None,
     key = _key(path)
     draft = _cached(Path(f"/tmp/exechoi_score_draft_{key}.pkl"), lambda: make_draft(sim))
     sim = fit_handles(sim, draft)  # coupling "good": hand-holds where the palms grip
-    fkey = f"{key}_{spec.task.coupling}"
+    from core.execute import init_ff
+
+    fkey = f"{key}_{spec.task.coupling}_{init_ff.GRIP_SAFETY:g}_{init_ff.HANDLE_GRIP_SAFETY:g}"
     hinge, root = _cached(Path(f"/tmp/exechoi_score_ff_{fkey}.pkl"),
                           lambda: id_feedforward(sim, draft))  # fmt: skip
     tl, rl = np.asarray(sim.torque_limit), np.asarray(sim.residual_limit)
@@ -154,11 +156,22 @@ def main() -> int:
         choices=("good", "fair", "poor"),
         help="override task.coupling (good: hand-holds, core.model.fit_handles)",
     )
+    ap.add_argument(
+        "--handle-squeeze",
+        type=float,
+        metavar="X",
+        help="what-if: init_ff.HANDLE_GRIP_SAFETY (the squeeze with hand-holds)",
+    )
     a = ap.parse_args()
     overrides = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in a.set)}
+    if a.handle_squeeze is not None:
+        from core.execute import init_ff
+
+        init_ff.HANDLE_GRIP_SAFETY = a.handle_squeeze
     for path in a.specs:
         res = score(path, a.pairs, overrides, a.jitter, a.jitter_nm, a.coupling)
-        print(json.dumps({**res, "set": overrides, "jitter": a.jitter, "jitter_nm": a.jitter_nm}),
+        print(json.dumps({**res, "set": overrides, "jitter": a.jitter, "jitter_nm": a.jitter_nm,
+                          "handle_squeeze": a.handle_squeeze}),
               flush=True)  # fmt: skip
     return 0
 

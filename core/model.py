@@ -287,9 +287,14 @@ def fit_handles(sim: SimModel, draft) -> SimModel:
 
     A hand-hold is where the hand takes the box, so it is placed from the draft (any object
     with duck-typed `qpos` (T, nq) and `contacts` (T, 4) in KEYPOINTS order): at the first frame
-    where both palms are scheduled on the object, the lip's underside touches the highest
-    point of the palm box (its wrist end: the fingers point down the face) and it spans the
-    palm's extent along the face, 1 cm either side. Lifting, the palm pushes up on the lip,
+    where both palms are scheduled on the object, each lip (aligned with the box, 1 cm wider
+    than the palm on either side along the face, reaching from HANDLE_IN_M inside the side face
+    to HANDLE_OUT_M out of it) is centred over its palm box's upper end face (the wrist end:
+    the fingers point down the side face), its underside level with that face's centre, so the
+    palm's raised corner (the palm is tilted ~25 deg in the face's plane) sits in the lip as a
+    hand in a cut-out. A lip whose underside only touched the palm's highest corner let the box
+    pitch ~12 deg about it and land 5.7 cm off its goal (C reference, the 13.0 kg trial;
+    BENCHMARKS "Hand-holds (session 26)"). Lifting, the palm pushes up on the lip,
     so the box's weight bears on the hands' upper edges rather than on the friction of their
     squeeze. A model without hand-holds, or a draft that never grips, is returned as it is.
     Returns a new SimModel (its MjModel copied, its MJX model put again); `settings`
@@ -310,23 +315,25 @@ def fit_handles(sim: SimModel, draft) -> SimModel:
     mujoco.mj_kinematics(m, d)
     ob = sim.body_ids["object"]
     rot, origin = d.xmat[ob].reshape(3, 3), d.xpos[ob]
-    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
     hy = float(sim.spec.object.size_m[1]) / 2
     fitted = {}
     for side, name, sign in zip("lr", HANDLE_GEOMS, (-1.0, 1.0), strict=True):
-        g = sim.geom_ids[f"{side}_palm_geom"]
-        corners = d.geom_xpos[g] + (signs * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
-        local = (corners - origin) @ rot  # box frame
-        x0, x1 = local[:, 0].min() - 0.01, local[:, 0].max() + 0.01
-        h = sim.geom_ids[name]
-        m.geom_size[h] = [(x1 - x0) / 2, (HANDLE_IN_M + HANDLE_OUT_M) / 2, HANDLE_THICK_M / 2]
-        m.geom_pos[h] = [
-            (x0 + x1) / 2,
-            sign * (hy + (HANDLE_OUT_M - HANDLE_IN_M) / 2),
-            local[:, 2].max() + HANDLE_THICK_M / 2,
-        ]
-        m.geom_rbound[h] = float(np.linalg.norm(m.geom_size[h]))
-        m.geom_aabb[h] = [0.0, 0.0, 0.0, *m.geom_size[h]]
-        fitted[name] = [round(float(v), 4) for v in m.geom_pos[h]]
+        g, h = sim.geom_ids[f"{side}_palm_geom"], sim.geom_ids[name]
+        axes = rot.T @ d.geom_xmat[g].reshape(3, 3)  # the palm's axes in the box frame
+        half = m.geom_size[g]
+        # the palm box's upper end face (its +z: toward the wrist) in the box frame; the lip's
+        # underside is level with its centre, so the palm's raised corner sits in the lip
+        top = (d.geom_xpos[g] - origin) @ rot + axes[:, 2] * half[2]
+        centre = top + axes[:, 2] * HANDLE_THICK_M / 2
+        # across the face: from HANDLE_IN_M inside the side face to HANDLE_OUT_M out of it
+        want_y = sign * (hy + (HANDLE_OUT_M - HANDLE_IN_M) / 2)
+        centre = centre + axes[:, 1] * (want_y - centre[1]) / axes[1, 1]
+        size = [half[0] + 0.01, (HANDLE_IN_M + HANDLE_OUT_M) / 2, HANDLE_THICK_M / 2]
+        # aligned with the box (the geom's frame keeps the body's rotation: MuJoCo's sameframe
+        # flag, and MJX, read geom_quat alike only while it stays the identity)
+        m.geom_size[h], m.geom_pos[h] = size, centre
+        m.geom_rbound[h] = float(np.linalg.norm(size))
+        m.geom_aabb[h] = [0.0, 0.0, 0.0, *size]
+        fitted[name] = [round(float(v), 4) for v in centre]
     settings = {**sim.settings, "hand_hold_pos_m": fitted, "hand_hold_fit_frame": k}
     return dataclasses.replace(sim, mj_model=m, mjx_model=_put_model(m), settings=settings)

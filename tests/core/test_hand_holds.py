@@ -25,11 +25,6 @@ def good_spec(nominal_path):
     return spec.model_copy(update={"task": spec.task.model_copy(update={"coupling": "good"})})
 
 
-def _corners(m, d, g) -> np.ndarray:
-    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], float)
-    return d.geom_xpos[g] + (signs * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
-
-
 def _box_frame(sim, d, pts) -> np.ndarray:
     ob = sim.body_ids["object"]
     return (pts - d.xpos[ob]) @ d.xmat[ob].reshape(3, 3)
@@ -74,16 +69,31 @@ def test_fit_puts_each_lip_on_its_palms_upper_edge(good_spec, nominal_sim_draft)
     mujoco.mj_kinematics(m, d)
     hy = good_spec.object.size_m[1] / 2
     for side, name, sign in zip("lr", HANDLE_GEOMS, (-1, 1), strict=True):
-        palm = _box_frame(fitted, d, _corners(m, d, fitted.geom_ids[f"{side}_palm_geom"]))
-        lip = _box_frame(fitted, d, _corners(m, d, fitted.geom_ids[name]))
-        assert lip[:, 2].min() == pytest.approx(palm[:, 2].max(), abs=1e-9)  # touching above
-        assert lip[:, 0].min() < palm[:, 0].min() and lip[:, 0].max() > palm[:, 0].max()
-        # from 2 cm inside the side face to 3 cm out of it, on the palm's side
-        face = sign * hy
-        assert sorted(sign * lip[:, 1])[0] == pytest.approx(sign * face - 0.02, abs=1e-9)
-        assert sorted(sign * lip[:, 1])[-1] == pytest.approx(sign * face + 0.03, abs=1e-9)
-        np.testing.assert_allclose(fitted.settings["hand_hold_pos_m"][name],
-                                   m.geom_pos[fitted.geom_ids[name]], atol=1e-4)  # fmt: skip
+        g, h = fitted.geom_ids[f"{side}_palm_geom"], fitted.geom_ids[name]
+        pr, lr_ = d.geom_xmat[g].reshape(3, 3), d.geom_xmat[h].reshape(3, 3)
+        np.testing.assert_allclose(lr_, d.xmat[fitted.body_ids["object"]].reshape(3, 3))
+        # centred over the palm's upper end face (local +z, the wrist end), the lip's underside
+        # level with the face's centre: the palm's raised corner sits in the lip
+        ph, lh = m.geom_size[g], m.geom_size[h]
+        top = _box_frame(fitted, d, (d.geom_xpos[g] + pr[:, 2] * ph[2])[None])[0]
+        centre = _box_frame(fitted, d, d.geom_xpos[h][None])[0]
+        axes = d.xmat[fitted.body_ids["object"]].reshape(3, 3).T @ pr  # palm axes, box frame
+        # centre = the face's centre + half the lip's thickness along the palm's axis, moved
+        # along the palm's normal (across the face) only
+        shift = centre - top - axes[:, 2] * lh[2]
+        assert np.linalg.norm(np.cross(shift, axes[:, 1])) < 1e-9
+        assert abs(centre[2] - lh[2] - top[2]) < 0.002  # underside level with the face centre
+        corners = _box_frame(fitted, d, np.array([d.geom_xpos[g] + pr @ (a * ph[0], 0, ph[2])
+                                                  for a in (-1, 1)]))  # fmt: skip
+        assert corners[:, 2].max() > centre[2] - lh[2] + 0.005  # tilted: a corner is in the lip
+        assert lh[0] == pytest.approx(ph[0] + 0.01)
+        # its centre 0.5 cm out of the side face: from 2 cm inside it to 3 cm out
+        assert centre[1] == pytest.approx(sign * (hy + 0.005), abs=1e-9)
+        across = abs((_box_frame(fitted, d, d.geom_xpos[h][None] + lr_[:, 1] * lh[1])[0]
+                      - centre)[1])  # fmt: skip
+        assert across == pytest.approx(0.025, abs=1e-9)
+        np.testing.assert_allclose(fitted.settings["hand_hold_pos_m"][name], m.geom_pos[h],
+                                   atol=1e-4)  # fmt: skip
     # the MJX model carries the fitted lips; the built model is untouched
     h = fitted.geom_ids[HANDLE_GEOMS[1]]
     np.testing.assert_allclose(np.asarray(fitted.mjx_model.geom_pos)[h], m.geom_pos[h], atol=1e-6)
@@ -154,6 +164,9 @@ def test_a_box_too_heavy_for_the_squeeze_hangs_on_the_hand_holds(good_spec, nomi
         update={"coupling": "fair"})})  # fmt: skip
     held, squeezed = _lift(good_spec, draft, 26.0), _lift(fair, draft, 26.0)
     print(f"\nhand-holds {held}\nsqueeze    {squeezed}")
-    assert held["draft_rise"] > 0.05  # the window lifts the box
-    assert held["slide"] < 0.01 and held["rise"] > 0.7 * held["draft_rise"], held
-    assert squeezed["slide"] > 3 * held["slide"] + 0.01, squeezed
+    # measured (nominal draft, 26 kg): with hand-holds the box rose 0.327 m of the draft's
+    # 0.348 with the palms 1.7 cm lower on it at most (settling into the lips); squeezed, it
+    # stayed on the surface (-0.006 m) and the palms slid 0.42 m up and off it
+    assert held["draft_rise"] > 0.2  # the window lifts the box
+    assert held["slide"] < 0.03 and held["rise"] > 0.8 * held["draft_rise"], held
+    assert squeezed["slide"] > 0.1 and squeezed["rise"] < 0.3 * held["draft_rise"], squeezed
