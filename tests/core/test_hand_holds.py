@@ -22,7 +22,11 @@ def good_spec(nominal_path):
     from core.spec import load_spec
 
     spec = load_spec(nominal_path)
-    return spec.model_copy(update={"task": spec.task.model_copy(update={"coupling": "good"})})
+    return _coupling(spec, "good")
+
+
+def _coupling(spec, coupling: str):
+    return spec.model_copy(update={"task": spec.task.model_copy(update={"coupling": coupling})})
 
 
 def _box_frame(sim, d, pts) -> np.ndarray:
@@ -35,8 +39,7 @@ def test_only_good_coupling_builds_hand_holds(good_spec):
     from core.scene.scene import contact_pairs
 
     sim = build(good_spec)
-    fair = build(good_spec.model_copy(update={"task": good_spec.task.model_copy(
-        update={"coupling": "fair"})}))  # fmt: skip
+    fair = build(_coupling(good_spec, "fair"))
     assert has_handles(sim) and not has_handles(fair)
     assert sim.settings["hand_holds"] is True and fair.settings["hand_holds"] is False
     names = {(a, b) for a, b, _, _ in sim.contact_pairs}
@@ -99,8 +102,7 @@ def test_fit_puts_each_lip_on_its_palms_upper_edge(good_spec, nominal_sim_draft)
     np.testing.assert_allclose(np.asarray(fitted.mjx_model.geom_pos)[h], m.geom_pos[h], atol=1e-6)
     assert not np.allclose(sim.mj_model.geom_pos[h], m.geom_pos[h])
     # the layout counts a lip as the object (the palms' contact slots), and the squeeze drops
-    fair = build(good_spec.model_copy(update={"task": good_spec.task.model_copy(
-        update={"coupling": "fair"})}))  # fmt: skip
+    fair = build(_coupling(good_spec, "fair"))
     lay = make_layout(fitted, stand_data(fitted))
     lay0 = make_layout(fair, stand_data(fair))
     assert len(lay.grip_slots) == 2 * len(lay0.grip_slots)  # + each palm-lip pair (box-box)
@@ -112,31 +114,42 @@ def test_fit_puts_each_lip_on_its_palms_upper_edge(good_spec, nominal_sim_draft)
     assert fit_handles(sim, nogrip) is sim
 
 
-def _lift(spec, draft, mass_kg: float) -> dict:
-    """The window's C rollout of the execution law (ID feed-forward + PD) with the object made
-    mass_kg (the draft held fixed, as a sweep does): how far the box rose against the draft,
-    and how far the palms slid along the box's side faces."""
+def _lifts(spec, draft, mass_kg: float) -> dict[str, dict]:
+    """The window's C rollouts of the execution law (ID feed-forward + PD) with the object made
+    mass_kg (the draft held fixed, as a sweep does), with hand-holds and with the friction grip:
+    how far the box rose against the draft, and how far the palms slid along its side faces.
+    One ID graph serves both: the contact-free ID does not see the lips, so the friction grip's
+    feed-forward is the hand-hold model's with the squeeze at GRIP_SAFETY."""
     import jax
+    import jax.numpy as jnp
 
     from core.execute.c_reference import Gains, rollout_c
-    from core.execute.init_ff import inverse_dynamics_ff
+    from core.execute.init_ff import GRIP_SAFETY, inverse_dynamics_ff
     from core.execute.layout import make_draft_arrays, make_layout, make_sim_arrays, stand_data
     from core.model import build, fit_handles
 
     spec = spec.model_copy(update={"object": spec.object.model_copy(update={"mass_kg": mass_kg})})
     sim = fit_handles(build(spec), draft)
+    fair = build(_coupling(spec, "fair"))
     ds = stand_data(sim)
     lay, sa = make_layout(sim, ds), make_sim_arrays(sim, ds)
     da = make_draft_arrays(sim, lay, draft)
-    _, hinge, root = jax.jit(lambda s, a: inverse_dynamics_ff(lay, s, a, spec.execution.dt_s))(
-        sa, da
-    )
+    id_ff = jax.jit(lambda s, a: inverse_dynamics_ff(lay, s, a, spec.execution.dt_s))
+    squeeze = dataclasses.replace(sa, grip_safety=jnp.asarray(GRIP_SAFETY, sa.grip_safety.dtype))
+    out = {}
+    for name, model, arrays in (("hand-holds", sim, sa), ("squeeze", fair, squeeze)):
+        _, hinge, root = id_ff(arrays, da)
+        out[name] = _rollout(model, draft, hinge, root, rollout_c, Gains)
+    return out
+
+
+def _rollout(sim, draft, hinge, root, rollout_c, gains) -> dict:
     tl, rl = np.asarray(sim.torque_limit), np.asarray(sim.residual_limit)
     tau = np.concatenate([np.clip(np.asarray(hinge, float), -tl, tl),
                           np.clip(np.asarray(root, float), -rl, rl)], 1)  # fmt: skip
-    out = rollout_c(sim.mj_model, Gains.from_sim(sim), np.asarray(sim.hinge_qpos_adr),
+    out = rollout_c(sim.mj_model, gains.from_sim(sim), np.asarray(sim.hinge_qpos_adr),
                     np.asarray(draft.qpos, float), np.asarray(draft.qvel[0], float), tau,
-                    spec.execution.substeps)  # fmt: skip
+                    sim.spec.execution.substeps)  # fmt: skip
     q = out["qpos"]
     assert np.isfinite(q).all()
     m, d = sim.mj_model, mujoco.MjData(sim.mj_model)
@@ -160,9 +173,8 @@ def test_a_box_too_heavy_for_the_squeeze_hangs_on_the_hand_holds(good_spec, nomi
 
     _, full = nominal_sim_draft
     draft = slice_draft(full, window_start(full, WINDOW[0]), WINDOW[1])
-    fair = good_spec.model_copy(update={"task": good_spec.task.model_copy(
-        update={"coupling": "fair"})})  # fmt: skip
-    held, squeezed = _lift(good_spec, draft, 26.0), _lift(fair, draft, 26.0)
+    runs = _lifts(good_spec, draft, 26.0)
+    held, squeezed = runs["hand-holds"], runs["squeeze"]
     print(f"\nhand-holds {held}\nsqueeze    {squeezed}")
     # measured (nominal draft, 26 kg): with hand-holds the box rose 0.327 m of the draft's
     # 0.348 with the palms 1.7 cm lower on it at most (settling into the lips); squeezed, it
