@@ -10,8 +10,9 @@
 # on workers, leases and servers): 2947 s for the suite on a quiet 2-core machine (session 14),
 # and the CI machine of stop 24 ran the same groups 1.7–2.5x slower, past its 5400 s. Lane A
 # holds the service/reliability/UI process (the only one with servers, PostgreSQL and a
-# browser) and the Ray, execute and batch-hang files; lane B the other core files — about half
-# the measured time each. No two lanes share a database, a port or Ray; the prior cache and the
+# browser) and the Ray, execute, batch-hang and hand-hold files; lane B the other core files —
+# about half the measured time each (clean clone, session 26: A 1688 s, B 1920 s with the
+# hand-hold file's 97 s in B; so it moved to A). No two lanes share a database, a port or Ray; the prior cache and the
 # XLA cache are shared (core.nets.save_prior renames files into place; a torn XLA cache read
 # falls back to compiling).
 set -u
@@ -38,7 +39,7 @@ lane() {  # lane NAME GROUP...: the groups one after another (a group is a word 
 }
 
 A=("tests --ignore=tests/core" tests/core/test_executors.py tests/core/test_execute.py
-   tests/core/test_cpu_batch_hang.py)
+   tests/core/test_cpu_batch_hang.py tests/core/test_hand_holds.py)
 B=()
 for f in tests/core/test_*.py; do
   case " ${A[*]} " in *" $f "*) ;; *) B+=("$f") ;; esac
