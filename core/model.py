@@ -18,13 +18,12 @@ from core.scene.checks import check_buildable
 from core.scene.errors import BuildError
 from core.scene.scene import (
     HANDLE_GEOMS,
-    HANDLE_IN_M,
-    HANDLE_OUT_M,
     HANDLE_THICK_M,
     OBJECT_CONDIM,
     add_contact_pairs,
     add_scene,
     contact_pairs,
+    handle_across,
 )
 from core.spec import VariantSpec
 
@@ -326,9 +325,9 @@ def fit_handles(sim: SimModel, draft) -> SimModel:
         top = (d.geom_xpos[g] - origin) @ rot + axes[:, 2] * half[2]
         centre = top + axes[:, 2] * HANDLE_THICK_M / 2
         # across the face: from HANDLE_IN_M inside the side face to HANDLE_OUT_M out of it
-        want_y = sign * (hy + (HANDLE_OUT_M - HANDLE_IN_M) / 2)
+        want_y, half_y = handle_across(hy, sign)
         centre = centre + axes[:, 1] * (want_y - centre[1]) / axes[1, 1]
-        size = [half[0] + 0.01, (HANDLE_IN_M + HANDLE_OUT_M) / 2, HANDLE_THICK_M / 2]
+        size = [half[0] + 0.01, half_y, HANDLE_THICK_M / 2]
         # aligned with the box (the geom's frame keeps the body's rotation: MuJoCo's sameframe
         # flag, and MJX, read geom_quat alike only while it stays the identity)
         m.geom_size[h], m.geom_pos[h] = size, centre

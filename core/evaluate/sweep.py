@@ -21,14 +21,14 @@ from typing import Any
 import numpy as np
 
 from core.evaluate.batch import BatchSettings
+from core.evaluate.tables import REQUIRED_KEY as REQUIRED_HELD
 from core.spec import SpecError, VariantSpec, parse_spec
 
 MASS_RANGE_KG = (0.5, 60.0)
 FRICTION_RANGE = (0.05, 2.0)
 CLEARANCE_RANGE_M = (-0.1, 0.1)
-# per cell, the fixed draft's required strength held 0.5 s and its joint (rows carry
-# core.evaluate.batched.REQUIRED_KEYS; core.ergonomics.strength.required_summary)
-REQUIRED_HELD = "ergo/required_strength_sustained_peak"
+# per cell, the joint of the fixed draft's required strength held 0.5 s (REQUIRED_HELD); rows
+# carry core.evaluate.batched.REQUIRED_KEYS (core.ergonomics.strength.required_summary)
 REQUIRED_JOINT = "ergo/required_strength_sustained_joint"
 DEFAULT_FRICTION = (0.3, 1.2)  # friction range of `--friction N` (a count)
 

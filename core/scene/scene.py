@@ -98,6 +98,12 @@ HANDLE_THICK_M = 0.02  # a hand-hold's lip: thickness, and its reach in and out 
 HANDLE_IN_M, HANDLE_OUT_M = 0.02, 0.03
 
 
+def handle_across(half_y_m: float, sign: float) -> tuple[float, float]:
+    """(centre y, half-extent) of a hand-hold across its side face (object frame; sign -1 for
+    the left face): from HANDLE_IN_M inside the face to HANDLE_OUT_M out of it."""
+    return sign * (half_y_m + (HANDLE_OUT_M - HANDLE_IN_M) / 2), (HANDLE_IN_M + HANDLE_OUT_M) / 2
+
+
 def add_scene(
     spec: mujoco.MjSpec,
     scene: SceneSpec,
@@ -134,11 +140,12 @@ def add_scene(
     if handles:
         hx, hy, hz = (v / 2 for v in obj.size_m)
         for name, sign in zip(HANDLE_GEOMS, (-1.0, 1.0), strict=True):
+            y, half_y = handle_across(hy, sign)
             body.add_geom(
                 name=name,
                 type=mujoco.mjtGeom.mjGEOM_BOX,
-                size=(hx, (HANDLE_IN_M + HANDLE_OUT_M) / 2, HANDLE_THICK_M / 2),
-                pos=(0.0, sign * (hy + (HANDLE_OUT_M - HANDLE_IN_M) / 2), hz - HANDLE_THICK_M / 2),
+                size=(hx, half_y, HANDLE_THICK_M / 2),
+                pos=(0.0, y, hz - HANDLE_THICK_M / 2),
                 rgba=(0.55, 0.35, 0.15, 1),
                 mass=0.0,
             )
