@@ -24,8 +24,11 @@ PLACE_SETTLE_SHARE = 0.95  # the box reaches the goal here; the rest of `place` 
 # length ** PLACE_TIME_EXPONENT (1: ∝ length; 0.5: equal peak acceleration of their
 # minimum-jerk profiles; 0 = equal times, as before, which pushed the ~20 cm reach-out through
 # in a third of the stage at ~5 m/s² while the executed pelvis lagged 9 cm behind; BENCHMARKS
-# "The family trials' box landed short")
-PLACE_TIME_EXPONENT = 1.0
+# "The family trials' box landed short"); 1 left the last ~5 cm lowering ~0.17 s at ~1 g, so the
+# executed hands overshot the stop by ~4 cm and set the box down late and ahead of its goal
+# (8 family trials on the C reference with hand-holds: goal error 0.9-4.5 cm, mean 2.8; at 0.5
+# 0.5-3.7, mean 2.0; 0.25 timed one out at 6.4; BENCHMARKS "The set-down's timing", session 27)
+PLACE_TIME_EXPONENT = 0.5
 # ... except after the rolled grasp (solve_keys.GRASP_ROLL_MIN_RAD: the 1.40 m platform), whose
 # box still turns ~30 deg in the hands: there the equal split (0) let the lowering square it to
 # 8 deg by the release (success 272, 1.0 cm); timed by length it was released 22 deg off and

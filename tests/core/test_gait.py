@@ -50,6 +50,17 @@ def test_place_shares_give_the_long_reach_out_more_time():
         assert s[1] - s[0] > s[2] - s[1]
 
 
+def test_the_set_down_lowers_the_box_no_harder_than_it_reaches_out():
+    # each segment is a minimum-jerk move, peak acceleration ∝ length / time²; timed in
+    # proportion to length the 5 cm lowering ran at 4x the reach-out's (~1 g in 0.17 s on the
+    # family trials) and the executed hands overshot the stop, setting the box down ahead
+    arrive, above, goal = [np.array(p) for p in ([1.95, 0, 1.20], [2.15, 0, 1.20], [2.15, 0, 1.15])]
+    s = place_shares([arrive, above, goal])
+    reach_acc = 0.20 / (s[1] - s[0]) ** 2
+    lower_acc = 0.05 / (s[2] - s[1]) ** 2
+    assert lower_acc <= 1.01 * reach_acc, (lower_acc, reach_acc)
+
+
 def test_the_swing_foot_sets_down_softly_and_still_clears_its_height():
     # the executed swing foot lags the draft by ~2 frames; with the symmetric 16 s^2 (1-s)^2 lift
     # it was still 7.8 mm up at 90 % of the swing and came down at 0.74 m/s (0.54 cm into the
