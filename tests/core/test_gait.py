@@ -39,11 +39,12 @@ def test_gait_covers_the_distance_near_the_preferred_cadence(speed):
     assert gait_for_speed(speed, STATURE_M, 0.0) == (0.0, 0.0, 0)
 
 
+# the place's box waypoints: arrival, 20 cm out over the platform, 5 cm down onto the goal
+PLACE_VIA = np.array([[1.95, 0.0, 1.20], [2.15, 0.0, 1.20], [2.15, 0.0, 1.15]])
+
+
 def test_place_shares_give_the_long_reach_out_more_time():
-    arrive = np.array([1.95, 0.0, 1.20])
-    above = np.array([2.15, 0.0, 1.20])  # 20 cm out over the platform
-    goal = np.array([2.15, 0.0, 1.15])  # 5 cm down
-    s = place_shares([arrive, above, goal])
+    s = place_shares(PLACE_VIA)
     assert s[0] == 0.0 and s[-1] == pytest.approx(PLACE_SETTLE_SHARE)
     assert np.all(np.diff(s) > 0)
     if PLACE_TIME_EXPONENT > 0:
@@ -54,10 +55,9 @@ def test_the_set_down_lowers_the_box_no_harder_than_it_reaches_out():
     # each segment is a minimum-jerk move, peak acceleration ∝ length / time²; timed in
     # proportion to length the 5 cm lowering ran at 4x the reach-out's (~1 g in 0.17 s on the
     # family trials) and the executed hands overshot the stop, setting the box down ahead
-    arrive, above, goal = [np.array(p) for p in ([1.95, 0, 1.20], [2.15, 0, 1.20], [2.15, 0, 1.15])]
-    s = place_shares([arrive, above, goal])
-    reach_acc = 0.20 / (s[1] - s[0]) ** 2
-    lower_acc = 0.05 / (s[2] - s[1]) ** 2
+    reach_acc, lower_acc = (
+        np.linalg.norm(np.diff(PLACE_VIA, axis=0), axis=1) / np.diff(place_shares(PLACE_VIA)) ** 2
+    )
     assert lower_acc <= 1.01 * reach_acc, (lower_acc, reach_acc)
 
 
