@@ -41,10 +41,11 @@ JITTER_NM = 1e-3  # --jitter: std of the noise on each hinge's feed-forward torq
 sys.path.insert(0, str(ROOT / "bench"))
 
 
-def _key(spec_path: Path) -> str:
+def _key(spec_path: Path, coupling: str | None = None) -> str:
     import core
 
     h = hashlib.sha1(spec_path.read_bytes())
+    h.update(str(coupling).encode())  # the draft's release depends on task.coupling
     for f in sorted(Path(core.__file__).parent.rglob("*.py")):
         h.update(f.read_bytes())
     return h.hexdigest()[:12]
@@ -102,7 +103,7 @@ def score(path: Path, pairs: bool = False, overrides: dict | None = None,
     if coupling:
         spec = spec.model_copy(update={"task": spec.task.model_copy(update={"coupling": coupling})})
     sim = build(spec)
-    key = _key(path)
+    key = _key(path, coupling)
     draft = _cached(Path(f"/tmp/exechoi_score_draft_{key}.pkl"), lambda: make_draft(sim))
     sim = fit_handles(sim, draft)  # coupling "good": hand-holds where the palms grip
     from core.execute import init_ff
@@ -124,6 +125,7 @@ def score(path: Path, pairs: bool = False, overrides: dict | None = None,
             "end_frame": pm["end_frame"], "slip_peak_cm_s": round(pm["slip_peak_cm_s"], 2),
             "site_slip_peak": pm["slip_peak"],
             "penetration_max_cm": round(pm["penetration_max_cm"], 3),
+            "goal_error_cm": round(100.0 * pm["object_goal_error_m"], 2),
             "coupling": spec.task.coupling,
             "required_held": _held(required_summary, hinge, tl, sim),
             **draft_figures(sim, draft), **extra,
