@@ -47,7 +47,7 @@ PD_KP_H_OVER_KD = 1.0  # ... and kd >= kp * timestep / 1.0: with kd integrated i
 # explicit spring is then stable even for light joints (first-order limit kp * h / kd < 2)
 
 __all__ = ["HANDLE_GEOMS", "HINGE_NAMES", "KEYPOINTS", "BuildError", "SimModel", "build",
-           "fit_handles", "has_handles"]  # fmt: skip
+           "fit_handles", "has_handles", "place_handles"]  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -296,11 +296,8 @@ def fit_handles(sim: SimModel, draft) -> SimModel:
     BENCHMARKS "Hand-holds (session 26)"). Lifting, the palm pushes up on the lip,
     so the box's weight bears on the hands' upper edges rather than on the friction of their
     squeeze. A model without hand-holds, or a draft that never grips, is returned as it is.
-    Returns a new SimModel (its MjModel copied, its MJX model put again); `settings`
-    records each lip's box-frame centre."""
-    import copy
-    import dataclasses
-
+    Returns a new SimModel (place_handles: its MjModel copied, its MJX model put again);
+    `settings` records each lip's box-frame centre and the frame it was fitted at."""
     if not has_handles(sim):
         return sim
     on = np.asarray(draft.contacts)[:, 2:4] > 0
@@ -308,7 +305,7 @@ def fit_handles(sim: SimModel, draft) -> SimModel:
     if grip.size == 0:
         return sim
     k = int(grip[0])
-    m = copy.copy(sim.mj_model)
+    m = sim.mj_model
     d = mujoco.MjData(m)
     d.qpos[:] = np.asarray(draft.qpos)[k]
     mujoco.mj_kinematics(m, d)
@@ -317,22 +314,48 @@ def fit_handles(sim: SimModel, draft) -> SimModel:
     hy = float(sim.spec.object.size_m[1]) / 2
     fitted = {}
     for side, name, sign in zip("lr", HANDLE_GEOMS, (-1.0, 1.0), strict=True):
-        g, h = sim.geom_ids[f"{side}_palm_geom"], sim.geom_ids[name]
+        g = sim.geom_ids[f"{side}_palm_geom"]
         axes = rot.T @ d.geom_xmat[g].reshape(3, 3)  # the palm's axes in the box frame
-        half = m.geom_size[g]
         # the palm box's upper end face (its +z: toward the wrist) in the box frame; the lip's
         # underside is level with its centre, so the palm's raised corner sits in the lip
-        top = (d.geom_xpos[g] - origin) @ rot + axes[:, 2] * half[2]
+        top = (d.geom_xpos[g] - origin) @ rot + axes[:, 2] * m.geom_size[g][2]
         centre = top + axes[:, 2] * HANDLE_THICK_M / 2
         # across the face: from HANDLE_IN_M inside the side face to HANDLE_OUT_M out of it
-        want_y, half_y = handle_across(hy, sign)
+        want_y, _ = handle_across(hy, sign)
         centre = centre + axes[:, 1] * (want_y - centre[1]) / axes[1, 1]
-        size = [half[0] + 0.01, half_y, HANDLE_THICK_M / 2]
+        fitted[name] = centre
+    return place_handles(sim, fitted, fit_frame=k)
+
+
+def place_handles(sim: SimModel, centres_m: dict, fit_frame: int | None = None,
+                  put_mjx: bool = True) -> SimModel:  # fmt: skip
+    """The model with each hand-hold's lip centred at `centres_m[name]` (box frame, as
+    fit_handles records them in settings["hand_hold_pos_m"]): aligned with the box, 1 cm wider
+    than its palm on either side along the face, HANDLE_THICK_M thick, reaching from HANDLE_IN_M
+    inside the side face to HANDLE_OUT_M out of it. The viewer redraws a stored result's lips
+    with it (put_mjx False: no MJX model is needed there). Returns a new SimModel (its MjModel
+    copied); a model without hand-holds is returned as it is."""
+    import copy
+    import dataclasses
+
+    if not has_handles(sim):
+        return sim
+    m = copy.copy(sim.mj_model)
+    hy = float(sim.spec.object.size_m[1]) / 2
+    placed = {}
+    for side, name, sign in zip("lr", HANDLE_GEOMS, (-1.0, 1.0), strict=True):
+        g, h = sim.geom_ids[f"{side}_palm_geom"], sim.geom_ids[name]
+        _, half_y = handle_across(hy, sign)
+        size = [float(m.geom_size[g][0]) + 0.01, half_y, HANDLE_THICK_M / 2]
+        centre = [float(v) for v in centres_m[name]]
         # aligned with the box (the geom's frame keeps the body's rotation: MuJoCo's sameframe
         # flag, and MJX, read geom_quat alike only while it stays the identity)
         m.geom_size[h], m.geom_pos[h] = size, centre
         m.geom_rbound[h] = float(np.linalg.norm(size))
         m.geom_aabb[h] = [0.0, 0.0, 0.0, *size]
-        fitted[name] = [round(float(v), 4) for v in centre]
-    settings = {**sim.settings, "hand_hold_pos_m": fitted, "hand_hold_fit_frame": k}
-    return dataclasses.replace(sim, mj_model=m, mjx_model=_put_model(m), settings=settings)
+        placed[name] = [round(v, 4) for v in centre]
+    settings = {**sim.settings, "hand_hold_pos_m": placed}
+    if fit_frame is not None:
+        settings["hand_hold_fit_frame"] = fit_frame
+    mjx_model = _put_model(m) if put_mjx else None
+    return dataclasses.replace(sim, mj_model=m, mjx_model=mjx_model, settings=settings)

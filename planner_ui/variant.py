@@ -246,8 +246,15 @@ def derive(sim: Any, data: VariantData) -> VariantScene:
 
 
 def build_scene(data: VariantData) -> VariantScene:
-    """Build the variant's model from its stored spec (core.model) and derive its signals."""
-    from core.model import build
+    """Build the variant's model from its stored spec (core.model) and derive its signals.
+
+    Hand-holds (task.coupling "good") are drawn where the run placed them: its settings record
+    each lip's box-frame centre (core.model.fit_handles), which the built model does not know."""
+    from core.model import build, place_handles
     from core.spec import parse_spec
 
-    return derive(build(parse_spec(data.spec)), data)
+    sim = build(parse_spec(data.spec))
+    lips = data.settings.get("hand_hold_pos_m")
+    if lips:
+        sim = place_handles(sim, lips, put_mjx=False)
+    return derive(sim, data)

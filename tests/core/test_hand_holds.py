@@ -58,7 +58,7 @@ def test_only_good_coupling_builds_hand_holds(good_spec):
 
 def test_fit_puts_each_lip_on_its_palms_upper_edge(good_spec, nominal_sim_draft):
     from core.execute.layout import make_layout, make_sim_arrays, stand_data
-    from core.model import HANDLE_GEOMS, build, fit_handles
+    from core.model import HANDLE_GEOMS, build, fit_handles, place_handles
 
     _, draft = nominal_sim_draft  # the draft does not depend on the hand-holds
     sim = build(good_spec)
@@ -108,6 +108,13 @@ def test_fit_puts_each_lip_on_its_palms_upper_edge(good_spec, nominal_sim_draft)
     assert len(lay.grip_slots) == 2 * len(lay0.grip_slots)  # + each palm-lip pair (box-box)
     assert float(make_sim_arrays(fitted).grip_safety) == pytest.approx(0.3)
     assert float(make_sim_arrays(fair).grip_safety) == pytest.approx(1.5)
+    # the recorded centres alone rebuild the fitted lips (the viewer's place_handles)
+    again = place_handles(sim, fitted.settings["hand_hold_pos_m"], put_mjx=False)
+    for name in HANDLE_GEOMS:
+        h = again.geom_ids[name]
+        np.testing.assert_allclose(again.mj_model.geom_pos[h], m.geom_pos[h], atol=1e-4)
+        np.testing.assert_allclose(again.mj_model.geom_size[h], m.geom_size[h])
+    assert again.mjx_model is None and place_handles(fair, {}) is fair
     # nothing to fit: no hand-holds, or no grip in the draft
     assert fit_handles(fair, draft) is fair
     nogrip = dataclasses.replace(draft, contacts=np.zeros_like(np.asarray(draft.contacts)))

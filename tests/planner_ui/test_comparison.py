@@ -141,3 +141,35 @@ def test_slip_signal_ignores_a_foot_turning_on_its_contact(sim, small_spec_data)
     assert site_speed.min() > 0.5  # the left foot's site moves (cm/s) ...
     assert sc.body_signal["slip"][1:, left].max() < 0.05  # ... its contact does not slide
     assert sc.body_signal["slip"][1:, right].min() > 1.0
+
+
+def test_hand_holds_are_drawn_where_the_run_placed_them(viser_server, small_spec_data) -> None:
+    """A task.coupling "good" result's lips are drawn at its recorded box-frame centres (the
+    run fitted them over the palms' grip), not where the built model puts them (the top rim)."""
+    from core.model import HANDLE_GEOMS, build
+    from core.spec import parse_spec
+    from planner_ui.adapter import MjSceneAdapter
+    from planner_ui.variant import build_scene
+
+    spec = {**small_spec_data, "task": {**small_spec_data.get("task", {}), "coupling": "good"}}
+    built = build(parse_spec(spec))
+    lips = {HANDLE_GEOMS[0]: [0.01, -0.21, 0.04], HANDLE_GEOMS[1]: [-0.02, 0.21, 0.05]}
+    vd = VariantData(
+        job_id="9" * 8 + "-0000-0000-0000-000000000000", spec=spec, method="pd-only",
+        kind="execute", spec_name="handles", metrics={"phys/success": True},
+        settings={"hand_hold_pos_m": lips}, arrays=sway_rollout(built, 5, amplitude_rad=0.3),
+    )  # fmt: skip
+    sc = build_scene(vd)
+    m = sc.mj_model
+    ad = MjSceneAdapter(viser_server, m, "/test_lips")
+    ad.update(sc.qpos[0])
+    for name, centre in lips.items():
+        h = built.geom_ids[name]
+        np.testing.assert_allclose(m.geom_pos[h], centre)
+        assert not np.allclose(built.mj_model.geom_pos[h], centre)
+        node = next(n for n in ad.geoms if n.geom_id == h)
+        np.testing.assert_allclose(node.handle.position, centre)  # the lip's node, in the box
+    # a result without hand-holds draws the built model's geoms as they are
+    plain = build_scene(dataclasses.replace(vd, settings={}))
+    np.testing.assert_allclose(plain.mj_model.geom_pos, built.mj_model.geom_pos)
+    ad.remove()
