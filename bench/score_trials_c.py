@@ -13,6 +13,7 @@ contacts is chaotic: sub-millimetre draft changes moved a slip peak by 5 cm/s, B
 `--set KEY=VALUE` overrides an execution field of the contact physics (contact_timeconst_s,
 impratio, solver_iterations, ...; repeatable). The cached draft and feed-forward do not depend
 on those (the feed-forward is contact-free inverse dynamics), so the cache key leaves them out.
+`zmp_out_cm`: per stage, the draft's ZMP's largest distance outside the planted soles (cm).
 
 Per spec, one JSON line. The law is bench/diag_execution.py's: the cached draft, its ID
 feed-forward and the PD law, no optimisation (core.execute.c_reference.rollout_c). The metrics
@@ -128,6 +129,8 @@ def score(path: Path, pairs: bool = False, overrides: dict | None = None,
             "goal_error_cm": round(100.0 * pm["object_goal_error_m"], 2),
             "coupling": spec.task.coupling,
             "required_held": _held(required_summary, hinge, tl, sim),
+            "zmp_out_cm": {k: round(100.0 * v, 1) for k, v in
+                           draft.diagnostics.get("zmp_outside_support_max_m", {}).items()},
             **draft_figures(sim, draft), **extra,
             "s": round(time.perf_counter() - t0, 1)}  # fmt: skip
 

@@ -137,3 +137,50 @@ def balance(sim, tl, correct, dt: float, until_s: float | None = None,
         "pelvis_shift_max_m": float(np.linalg.norm(shift[:, :2], axis=1).max()),
     }
     return qpos, err, diag, last
+
+
+G_M_S2 = 9.81
+
+
+def zmp(sim, qpos: np.ndarray, held: np.ndarray, dt: float) -> np.ndarray:
+    """(K, 2) world xy of the zero-moment point of the worker (plus the object where `held`)
+    along a drafted motion: p = Σ m_i (x_i (z̈_i + g) − z_i ẍ_i) / Σ m_i (z̈_i + g) over the
+    bodies' centres of mass, their accelerations by central differences of the frames (the
+    bodies' rotational inertia is left out). Where p leaves the soles' support no ground force
+    can make the motion: the executed feet tip or slide, or the root residual carries it."""
+    m = sim.mj_model
+    d = mujoco.MjData(m)
+    obj = int(sim.body_ids["object"])
+    x = np.empty((len(qpos), m.nbody, 3))
+    for k, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        x[k] = d.xipos
+    acc = np.zeros_like(x)
+    acc[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt**2
+    w = np.broadcast_to(m.body_mass, x.shape[:2]).copy()
+    w[:, 0] = 0.0
+    w[:, obj] *= np.asarray(held, dtype=float)
+    fz = w * (acc[..., 2] + G_M_S2)
+    num = (fz[..., None] * x[..., :2] - (w * x[..., 2])[..., None] * acc[..., :2]).sum(1)
+    return num / fz.sum(1)[:, None]
+
+
+def outside_support(p: np.ndarray, sup: list, yaw: np.ndarray) -> np.ndarray:
+    """(K,) how far each xy point p lies outside the box of its planted sole centres, in the
+    stance frame's axes (0 inside; NaN where no foot is planted)."""
+    out = np.full(len(p), np.nan)
+    for k, pts in enumerate(sup):
+        if len(pts) == 0:
+            continue
+        r = rz(float(yaw[k]))[:2, :2]
+        local, c = pts[:, :2] @ r, p[k] @ r
+        out[k] = float(np.linalg.norm(c - np.clip(c, local.min(0), local.max(0))))
+    return out
+
+
+def zmp_outside_support(sim, qpos: np.ndarray, feet_on: np.ndarray, held: np.ndarray,
+                        yaw: np.ndarray, dt: float) -> np.ndarray:  # fmt: skip
+    """(K,) the drafted ZMP's distance outside the planted soles per frame (m; NaN in flight)."""
+    _, sup = com_and_support(sim, qpos, feet_on, held)
+    return outside_support(zmp(sim, qpos, held, dt), sup, yaw)

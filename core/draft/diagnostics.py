@@ -5,6 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from core.draft.balance import zmp_outside_support
 from core.draft.schedule import quat_angle_rad
 
 DIST_MAX_M = 0.5
@@ -157,5 +158,20 @@ def diagnostics(sim, draft, tl) -> dict:
     out["max_palm_slide_in_box_m"] = float(np.linalg.norm(slide, axis=-1).max())
     step = np.linalg.norm(np.diff(slide, axis=0), axis=-1) / dt
     out["palm_slide_in_box_peak_m_s"] = float(step.max()) if len(step) else 0.0
+    out["zmp_outside_support_max_m"] = _zmp_by_stage(sim, draft, tl, dt)
     out.update(_clearance(sim, draft))
+    return out
+
+
+def _zmp_by_stage(sim, draft, tl, dt: float) -> dict:
+    """Per stage, the drafted ZMP's largest distance outside the planted soles (m): how far the
+    draft is from a motion the ground forces alone can make (core.draft.balance.zmp)."""
+    held = draft.contacts[:, 2] > 0.5
+    off = zmp_outside_support(sim, draft.qpos, draft.contacts[:, :2], held, tl.frame[:, 2], dt)
+    out = {}
+    for i, name in enumerate(draft.stage_names):
+        a, b = draft.stage_bounds_s[i], draft.stage_bounds_s[i + 1]
+        v = off[(draft.t_s >= a) & (draft.t_s < b)]
+        v = v[np.isfinite(v)]
+        out[name] = round(float(v.max()), 4) if len(v) else 0.0
     return out

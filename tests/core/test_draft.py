@@ -97,6 +97,8 @@ def test_draft_shapes_and_contract(nominal):
     assert np.all(np.diff(d.stage_bounds_s) > 0)
     assert 0 < d.events["lift_onset"] < d.events["placement"] <= d.events["release"] <= h
     assert np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+    zmp = d.diagnostics["zmp_outside_support_max_m"]  # per stage, >= 0 (core.draft.balance.zmp)
+    assert list(zmp) == list(d.stage_names) and min(zmp.values()) >= 0.0
 
 
 def test_qvel_matches_differentiated_qpos(nominal):
