@@ -270,7 +270,8 @@ def product_metrics(sim, draft, out) -> dict:
         return {"cm_s": round(peak, 2), "frames": [k, k + 1], "keypoint": KEYPOINTS[j]}
 
     keep = ("success", "failure_class", "end_frame", "penetration_max_cm", "slip_peak_cm_s",
-            "work_kj", "contact_loss_share", "object_goal_error_m")  # fmt: skip
+            "work_kj", "contact_loss_share", "object_goal_error_m", "slip_peak_frame",
+            "slip_peak_contact")  # fmt: skip
     res = {k.split("/", 1)[1]: v for k, v in metrics.items() if k.split("/", 1)[1] in keep}
     res["slip_peak"] = where(realised_contact(f))
     res["slip_peak_site_gate"] = where(f.keypoint_gap_m < CONTACT_TOL_M)
