@@ -23,33 +23,58 @@ ITERS = 4  # shift -> re-correct passes. On (session 3): measured in the C refer
 # only (the drafter's `until_s`) and frees the pelvis in the correction elsewhere
 SMOOTH_S = 0.25  # Gaussian σ of the shift along time (no velocity jumps)
 GAIN = 1.3  # pelvis shift per metre of COM error (the pelvis carries ~ 3/4 of the COM along)
+G_M_S2 = 9.81
 
 
 def sole_geoms(m: mujoco.MjModel) -> list[list[int]]:
     return [[m.geom(f"{s}_sole{i}_geom").id for i in range(4)] for s in ("l", "r")]
 
 
-def com_and_support(sim, qpos: np.ndarray, feet_on: np.ndarray, held: np.ndarray):
-    """Per frame: whole-body COM (object included where `held`) (K, 3) and the planted sole
-    sphere centres (list of (n, 3))."""
+def _body_frames(sim, qpos: np.ndarray, feet_on: np.ndarray | None = None) -> tuple:
+    """One kinematics pass: the bodies' COM positions (K, nbody, 3) and, with `feet_on`, the
+    planted sole sphere centres per frame (list of (n, 3))."""
     m = sim.mj_model
     d = mujoco.MjData(m)
-    obj = int(sim.body_ids["object"])
-    hum = np.array([b for b in range(1, m.nbody) if b != obj])
     soles = sole_geoms(m)
-    com = np.empty((len(qpos), 3))
+    x = np.empty((len(qpos), m.nbody, 3))
     sup = []
     for k, q in enumerate(qpos):
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
-        w = m.body_mass[hum]
-        c, total = (w[:, None] * d.xipos[hum]).sum(0), w.sum()
+        x[k] = d.xipos
+        if feet_on is not None:
+            pts = [d.geom_xpos[g] for f in range(2) if feet_on[k, f] > 0.5 for g in soles[f]]
+            sup.append(np.array(pts).reshape(-1, 3))
+    return x, sup
+
+
+def com_and_support(sim, qpos: np.ndarray, feet_on: np.ndarray, held: np.ndarray):
+    """Per frame: whole-body COM (object included where `held`) (K, 3) and the planted sole
+    sphere centres (list of (n, 3))."""
+    m = sim.mj_model
+    obj = int(sim.body_ids["object"])
+    hum = np.array([b for b in range(1, m.nbody) if b != obj])
+    x, sup = _body_frames(sim, qpos, feet_on)
+    com = np.empty((len(qpos), 3))
+    w = m.body_mass[hum]
+    for k in range(len(qpos)):
+        c, total = (w[:, None] * x[k, hum]).sum(0), w.sum()
         if held[k]:
-            c, total = c + m.body_mass[obj] * d.xipos[obj], total + m.body_mass[obj]
+            c, total = c + m.body_mass[obj] * x[k, obj], total + m.body_mass[obj]
         com[k] = c / total
-        pts = [d.geom_xpos[g] for f in range(2) if feet_on[k, f] > 0.5 for g in soles[f]]
-        sup.append(np.array(pts).reshape(-1, 3))
     return com, sup
+
+
+def _into_sole_box(pts: np.ndarray, p: np.ndarray, yaw: float, margin: float) -> np.ndarray:
+    """(2,) world xy move that brings the point p into the box of the sole centres `pts`
+    (in the stance frame's axes) shrunk by `margin` (to its middle where the box is narrower)."""
+    r = rz(float(yaw))[:2, :2]
+    local = pts[:, :2] @ r
+    c = p[:2] @ r
+    lo, hi = local.min(0) + margin, local.max(0) - margin
+    mid = 0.5 * (local.min(0) + local.max(0))
+    lo, hi = np.where(lo > hi, mid, lo), np.where(lo > hi, mid, hi)
+    return (np.clip(c, lo, hi) - c) @ r.T
 
 
 def com_offsets(com: np.ndarray, sup: list, yaw: np.ndarray, margin: float) -> np.ndarray:
@@ -60,13 +85,7 @@ def com_offsets(com: np.ndarray, sup: list, yaw: np.ndarray, margin: float) -> n
     for k, pts in enumerate(sup):
         if len(pts) < 8:  # both feet planted
             continue
-        r = rz(float(yaw[k]))[:2, :2]
-        local = pts[:, :2] @ r
-        c = com[k, :2] @ r
-        lo, hi = local.min(0) + margin, local.max(0) - margin
-        mid = 0.5 * (local.min(0) + local.max(0))
-        lo, hi = np.where(lo > hi, mid, lo), np.where(lo > hi, mid, hi)
-        out[k] = (np.clip(c, lo, hi) - c) @ r.T
+        out[k] = _into_sole_box(pts, com[k], yaw[k], margin)
     return out
 
 
@@ -139,28 +158,23 @@ def balance(sim, tl, correct, dt: float, until_s: float | None = None,
     return qpos, err, diag, last
 
 
-G_M_S2 = 9.81
-
-
 def zmp(sim, qpos: np.ndarray, held: np.ndarray, dt: float) -> np.ndarray:
     """(K, 2) world xy of the zero-moment point of the worker (plus the object where `held`)
     along a drafted motion: p = Σ m_i (x_i (z̈_i + g) − z_i ẍ_i) / Σ m_i (z̈_i + g) over the
     bodies' centres of mass, their accelerations by central differences of the frames (the
     bodies' rotational inertia is left out). Where p leaves the soles' support no ground force
     can make the motion: the executed feet tip or slide, or the root residual carries it."""
+    return _zmp(sim, _body_frames(sim, qpos)[0], held, dt)
+
+
+def _zmp(sim, x: np.ndarray, held: np.ndarray, dt: float) -> np.ndarray:
+    """zmp from the bodies' COM positions x (K, nbody, 3)."""
     m = sim.mj_model
-    d = mujoco.MjData(m)
-    obj = int(sim.body_ids["object"])
-    x = np.empty((len(qpos), m.nbody, 3))
-    for k, q in enumerate(qpos):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        x[k] = d.xipos
     acc = np.zeros_like(x)
     acc[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / dt**2
     w = np.broadcast_to(m.body_mass, x.shape[:2]).copy()
     w[:, 0] = 0.0
-    w[:, obj] *= np.asarray(held, dtype=float)
+    w[:, int(sim.body_ids["object"])] *= np.asarray(held, dtype=float)
     fz = w * (acc[..., 2] + G_M_S2)
     num = (fz[..., None] * x[..., :2] - (w * x[..., 2])[..., None] * acc[..., :2]).sum(1)
     return num / fz.sum(1)[:, None]
@@ -171,16 +185,14 @@ def outside_support(p: np.ndarray, sup: list, yaw: np.ndarray) -> np.ndarray:
     stance frame's axes (0 inside; NaN where no foot is planted)."""
     out = np.full(len(p), np.nan)
     for k, pts in enumerate(sup):
-        if len(pts) == 0:
-            continue
-        r = rz(float(yaw[k]))[:2, :2]
-        local, c = pts[:, :2] @ r, p[k] @ r
-        out[k] = float(np.linalg.norm(c - np.clip(c, local.min(0), local.max(0))))
+        if len(pts):
+            out[k] = float(np.linalg.norm(_into_sole_box(pts, p[k], yaw[k], 0.0)))
     return out
 
 
 def zmp_outside_support(sim, qpos: np.ndarray, feet_on: np.ndarray, held: np.ndarray,
                         yaw: np.ndarray, dt: float) -> np.ndarray:  # fmt: skip
-    """(K,) the drafted ZMP's distance outside the planted soles per frame (m; NaN in flight)."""
-    _, sup = com_and_support(sim, qpos, feet_on, held)
-    return outside_support(zmp(sim, qpos, held, dt), sup, yaw)
+    """(K,) the drafted ZMP's distance outside the planted soles per frame (m; NaN in flight),
+    from one kinematics pass."""
+    x, sup = _body_frames(sim, qpos, feet_on)
+    return outside_support(_zmp(sim, x, held, dt), sup, yaw)
